@@ -1,0 +1,232 @@
+"""The virtual structure: formation shapes, robot slots and formation feedback.
+
+A virtual rigid body moves along a trajectory c(s); its heading is psi = atan2(c'(s)). Robot i
+owns the slot p_i,d = c(s) + Rot(psi) o_i(s), with o_i in the structure's frame (x forward,
+y left, m). Without formation feedback s = t; with it, ds/dt = 1 / (1 + K_F E) where
+E = sum_i |p_i - p_i,d| (m), so the structure waits for a lagging robot (shared/MODEL.md 2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from . import jet as J
+from .errors import ParameterError
+from .jet import Jet
+from .trajectory import Trajectory
+from .types import SlotReference
+
+SHAPES = ("custom", "triangle", "line", "wedge", "diamond", "polygon")
+
+Offsets = list[tuple[float, float]]
+
+
+def shape_offsets(shape: str, n: int, size: float) -> Offsets:
+    """Slot offsets (m, structure frame) of n robots in a named shape of the given size.
+
+    robot 1 (the leader) is always at (0, 0) except in ``polygon``, where the n robots sit on
+    the vertices of a regular n-gon of circumradius ``size`` around the structure's origin,
+    robot 1 at the front vertex.
+
+    * ``triangle``: the paper's shape for 3 robots, followers at (-size, +-size); for n > 3 the
+      further robots continue the two arms of the V (same as ``wedge``).
+    * ``line``: a column behind the leader, spacing size.
+    * ``wedge``: a V opening backwards, followers alternating left and right, spacing size.
+    * ``diamond``: leader in front, two robots at (-size, +-size), one at (-2 size, 0); more
+      robots continue as further diamonds behind.
+    """
+    if n < 1:
+        raise ParameterError("formation.robots", "needs at least one robot")
+    if not (math.isfinite(size) and size > 0):
+        raise ParameterError("formation.size", f"must be a finite number > 0, got {size!r}")
+    if shape in ("triangle", "wedge"):
+        out = [(0.0, 0.0)]
+        for i in range(1, n):
+            rank = (i + 1) // 2
+            side = 1.0 if i % 2 == 1 else -1.0
+            out.append((-size * rank, side * size * rank))
+        return out
+    if shape == "line":
+        return [(-size * i, 0.0) for i in range(n)]
+    if shape == "diamond":
+        pattern = [(0.0, 0.0), (-1.0, 1.0), (-1.0, -1.0), (-2.0, 0.0)]
+        out = []
+        for i in range(n):
+            block, j = divmod(i, 4)
+            px, py = pattern[j]
+            out.append((size * (px - 2.0 * block), size * py))
+        return out
+    if shape == "polygon":
+        return [
+            (size * math.cos(2 * math.pi * i / n), size * math.sin(2 * math.pi * i / n))
+            for i in range(n)
+        ]
+    raise ParameterError(
+        "formation.shape", f"unknown shape {shape!r}; choose one of {', '.join(SHAPES)}"
+    )
+
+
+def _smoothstep(u: Jet) -> Jet:
+    """Quintic 10u^3 - 15u^4 + 6u^5 on [0, 1], clamped outside (zero slope at both ends)."""
+    if u.c[0] <= 0.0:
+        return Jet.constant(0.0, u.order)
+    if u.c[0] >= 1.0:
+        return Jet.constant(1.0, u.order)
+    u3 = u * u * u
+    return u3 * (10.0 - 15.0 * u + 6.0 * (u * u))
+
+
+@dataclass(frozen=True, slots=True)
+class Formation:
+    """Robot names and their slot offsets, optionally morphing to another set over s.
+
+    Attributes:
+        robots: robot names, e.g. ("robot1", "robot2", "robot3"); robot 1 is the leader.
+        offsets: (x, y) per robot in the structure frame (m).
+        target: offsets after the morph (same length), or None for a fixed shape.
+        morph_start: structure time s at which the morph starts (s).
+        morph_duration: how long the morph takes (s), > 0 when target is set.
+    """
+
+    robots: tuple[str, ...]
+    offsets: tuple[tuple[float, float], ...]
+    target: tuple[tuple[float, float], ...] | None = None
+    morph_start: float = 0.0
+    morph_duration: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.robots:
+            raise ParameterError("formation.robots", "needs at least one robot")
+        if len(set(self.robots)) != len(self.robots):
+            raise ParameterError("formation.robots", f"names must be unique, got {self.robots}")
+        for name in self.robots:
+            if not name.isidentifier():
+                raise ParameterError("formation.robots", f"{name!r} is not a valid ROS name")
+        for label, offs in (("formation.offsets", self.offsets), ("formation.morph", self.target)):
+            if offs is None:
+                continue
+            if len(offs) != len(self.robots):
+                raise ParameterError(
+                    label, f"needs {len(self.robots)} offsets (one per robot), got {len(offs)}"
+                )
+            for ox, oy in offs:
+                if not (math.isfinite(ox) and math.isfinite(oy)):
+                    raise ParameterError(label, f"offsets must be finite, got ({ox}, {oy})")
+        if self.target is not None and not self.morph_duration > 0:
+            raise ParameterError("formation.morph_duration", "must be > 0 when morphing")
+
+    def offset_jets(self, s: Jet) -> list[tuple[Jet, Jet]]:
+        """Each robot's offset (m) as jets of the structure time."""
+        if self.target is None:
+            return [(Jet.constant(ox, s.order), Jet.constant(oy, s.order)) for ox, oy in self.offsets]
+        w = _smoothstep((s - self.morph_start) / self.morph_duration)
+        return [
+            (ax + (bx - ax) * w, ay + (by - ay) * w)
+            for (ax, ay), (bx, by) in zip(self.offsets, self.target)
+        ]
+
+    def desired_distances(self, s: float) -> list[tuple[int, int, float]]:
+        """(i, j, |o_i - o_j|) for every pair i < j at structure time s (m)."""
+        offs = [(ox.c[0], oy.c[0]) for ox, oy in self.offset_jets(Jet.constant(s, 0))]
+        return [
+            (i, j, math.dist(offs[i], offs[j]))
+            for i in range(len(offs))
+            for j in range(i + 1, len(offs))
+        ]
+
+
+@dataclass(frozen=True, slots=True)
+class StructureState:
+    """The virtual structure at one instant: s (s), ds/dt, pose (m, rad) and velocity."""
+
+    s: float
+    rate: float
+    x: float
+    y: float
+    psi: float
+    vx: float
+    vy: float
+    psi_dot: float
+
+
+class VirtualStructure:
+    """Moves the structure along its trajectory, one control period at a time.
+
+    Args:
+        trajectory: the path c(s).
+        formation: robot names and offsets.
+        period: control period D (s).
+        feedback_gain: K_F (1/m); 0 turns formation feedback off, so s = t exactly.
+    """
+
+    def __init__(
+        self,
+        trajectory: Trajectory,
+        formation: Formation,
+        period: float,
+        feedback_gain: float = 0.0,
+    ) -> None:
+        if not (math.isfinite(feedback_gain) and feedback_gain >= 0):
+            raise ParameterError("formation.feedback_gain", f"must be >= 0, got {feedback_gain!r}")
+        self.trajectory = trajectory
+        self.formation = formation
+        self.period = period
+        self.feedback_gain = feedback_gain
+        self.step_index = 0
+        self.s = 0.0
+        self.rate = 1.0
+
+    def _slots(self, s: float, rate: float) -> tuple[StructureState, list[SlotReference]]:
+        sj = Jet.variable(s, rate, 4)
+        cx, cy = self.trajectory.position(sj)
+        psi = J.atan2(cy.diff(), cx.diff())  # order 3
+        sp, cp = J.sincos(psi)
+        refs = []
+        for ox, oy in self.formation.offset_jets(sj.truncate(3)):
+            px = cx.truncate(3) + cp * ox - sp * oy
+            py = cy.truncate(3) + sp * ox + cp * oy
+            th = J.atan2(py.diff(), px.diff())  # order 2
+            refs.append(
+                SlotReference(
+                    px.c[0], py.c[0], th.c[0],
+                    px.c[1], py.c[1], th.c[1],
+                    2.0 * px.c[2], 2.0 * py.c[2], 2.0 * th.c[2],
+                )
+            )
+        state = StructureState(s, rate, cx.c[0], cy.c[0], psi.c[0], cx.c[1], cy.c[1], psi.c[1])
+        return state, refs
+
+    def initial_slots(self) -> list[SlotReference]:
+        """The slots at s = 0 (where the robots start, at rest)."""
+        return self._slots(0.0, 1.0)[1]
+
+    def initial_heading(self) -> float:
+        """The structure's heading psi at s = 0 (rad): every robot starts with it."""
+        return self._slots(0.0, 1.0)[0].psi
+
+    def step(self, positions: Sequence[tuple[float, float]]) -> tuple[StructureState, list[SlotReference]]:
+        """References for the current step from the robots' true positions (m), then advance.
+
+        The formation error E is measured against the slots at the current s; ds/dt for this
+        step is 1 / (1 + K_F E) and is held over the period (s' is piecewise constant, so the
+        published slot accelerations leave out the tiny s'' term).
+        """
+        if len(positions) != len(self.formation.robots):
+            raise ValueError(
+                f"need {len(self.formation.robots)} robot positions, got {len(positions)}"
+            )
+        rate = 1.0
+        if self.feedback_gain > 0.0:
+            _, slots = self._slots(self.s, 1.0)
+            err = sum(math.hypot(p[0] - r.x, p[1] - r.y) for p, r in zip(positions, slots))
+            rate = 1.0 / (1.0 + self.feedback_gain * err)
+        state, refs = self._slots(self.s, rate)
+        self.rate = rate
+        self.step_index += 1
+        if self.feedback_gain > 0.0:
+            self.s += self.period * rate
+        else:
+            self.s = self.step_index * self.period
+        return state, refs

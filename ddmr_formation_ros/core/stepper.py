@@ -1,0 +1,113 @@
+"""One lockstep step of the whole team, without ROS transport.
+
+This is what ``ddmr-formation simulate`` runs and what the node graph reproduces number for
+number (shared/INTERFACES.md, Time). Step k at t_k = k D:
+
+1. every plant reports ground truth, odometry and joint state for t_k;
+2. the planner, from every robot's ground truth, gives every robot's reference for t_k;
+3. every controller, from its odometry, joint state and reference, gives its torques;
+4. every plant holds those torques over [t_k, t_(k+1)].
+
+The last step k = N (t_N = duration) reports states, references and commands but integrates
+no further, exactly like the graph, so a run has N + 1 samples of everything.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+from .control import ControlOutput, CtcController
+from .formation import StructureState, VirtualStructure
+from .noise import MeasurementNoise
+from .plant import Plant
+from .types import Pose2D, SlotReference, WheelState
+
+
+@dataclass(frozen=True, slots=True)
+class RobotSample:
+    """What one plant reports at t_k: truth, measured odometry and measured joint state."""
+
+    ground_truth: Pose2D
+    odom: Pose2D
+    wheels: WheelState
+
+
+class RobotUnit:
+    """A plant with its sensors: the core of ``plant_node``."""
+
+    def __init__(self, plant: Plant, noise: MeasurementNoise) -> None:
+        self.plant = plant
+        self.noise = noise
+
+    def sample(self) -> RobotSample:
+        """Report the state at the current time (draws this step's noise)."""
+        gt = self.plant.ground_truth()
+        odom, wheels = self.noise.measure(gt, self.plant.wheels())
+        return RobotSample(gt, odom, wheels)
+
+    def apply(self, tau_r: float, tau_l: float, t: float, dt: float) -> None:
+        """Hold the commanded torques (N m) over [t, t + dt] (s)."""
+        self.plant.advance(tau_r, tau_l, t, dt)
+
+
+@dataclass(frozen=True, slots=True)
+class TeamStep:
+    """Everything the graph publishes at step k."""
+
+    k: int
+    t: float
+    robots: tuple[RobotSample, ...]
+    structure: StructureState
+    references: tuple[SlotReference, ...]
+    commands: tuple[ControlOutput, ...]
+
+
+class TeamStepper:
+    """Runs robots, planner and controllers in the lockstep order.
+
+    Args:
+        units: one RobotUnit per robot, in formation order.
+        planner: the virtual structure.
+        controllers: one controller per robot, same order.
+        period: control period D (s).
+        steps: N; the run has steps k = 0..N.
+    """
+
+    def __init__(
+        self,
+        units: Sequence[RobotUnit],
+        planner: VirtualStructure,
+        controllers: Sequence[CtcController],
+        period: float,
+        steps: int,
+    ) -> None:
+        if not (len(units) == len(controllers) == len(planner.formation.robots)):
+            raise ValueError("need one unit and one controller per robot of the formation")
+        self.units = list(units)
+        self.planner = planner
+        self.controllers = list(controllers)
+        self.period = period
+        self.steps = steps
+        self.k = 0
+
+    def step(self) -> TeamStep:
+        """Run step k and return what was published; raises StopIteration after step N."""
+        k = self.k
+        if k > self.steps:
+            raise StopIteration
+        t = k * self.period
+        samples = tuple(u.sample() for u in self.units)
+        structure, refs = self.planner.step([(s.ground_truth.x, s.ground_truth.y) for s in samples])
+        cmds = tuple(
+            c.compute(ref, s.odom, s.wheels) for c, ref, s in zip(self.controllers, refs, samples)
+        )
+        if k < self.steps:
+            for u, cmd in zip(self.units, cmds):
+                u.apply(cmd.tau_r, cmd.tau_l, t, self.period)
+        self.k = k + 1
+        return TeamStep(k, t, samples, structure, tuple(refs), cmds)
+
+    def __iter__(self) -> Iterator[TeamStep]:
+        while self.k <= self.steps:
+            yield self.step()

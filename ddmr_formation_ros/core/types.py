@@ -1,0 +1,56 @@
+"""Plain data types shared by the core, the nodes and the bag tools.
+
+Every quantity is SI (metres, seconds, radians, newton-metres) in the world frame unless a
+field says otherwise. Times inside the core are float seconds; stamps on the wire and in bags
+are integer nanoseconds (``t_k = k * period_ns``) so that no float rounding ever reaches a stamp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+WHEEL_JOINTS: tuple[str, str] = ("right_wheel_joint", "left_wheel_joint")
+"""Joint names of the two wheels, in the order of every 2-vector [right, left] in the core."""
+
+
+@dataclass(frozen=True, slots=True)
+class SlotReference:
+    """What the planner tells robot i at one instant: its slot's desired motion.
+
+    The slot is the desired position of the axle midpoint A. ``theta`` is the slot's own
+    direction of motion atan2(vy, vx) (rad); ``omega`` and ``alpha`` its first and second
+    time derivatives (rad/s, rad/s^2). Velocities in m/s, accelerations in m/s^2, frame world.
+    """
+
+    x: float
+    y: float
+    theta: float
+    vx: float
+    vy: float
+    omega: float
+    ax: float
+    ay: float
+    alpha: float
+
+
+@dataclass(frozen=True, slots=True)
+class Pose2D:
+    """Pose of the axle midpoint A and body twist: x, y (m), yaw (rad), v (m/s), omega (rad/s)."""
+
+    x: float
+    y: float
+    yaw: float
+    v: float
+    omega: float
+
+
+@dataclass(frozen=True, slots=True)
+class WheelState:
+    """Wheel encoders: angles (rad), speeds (rad/s) and applied torques (N m), [right, left]."""
+
+    angle_r: float
+    angle_l: float
+    speed_r: float
+    speed_l: float
+    effort_r: float
+    effort_l: float

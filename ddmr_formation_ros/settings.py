@@ -1,0 +1,467 @@
+"""Scenario settings: one loader from a ROS 2 parameter file (or node parameters) to typed values.
+
+Every entry point uses it: ``simulate``, the launcher and every node, so a parameter means the
+same thing everywhere. Parameters are flat ROS names with dots (``robot.wheel_radius``); in a
+parameter file they sit under ``/**: ros__parameters:`` (nested maps are flattened with dots).
+``PARAMETERS`` is the schema: name, type, default and description of each one; nodes declare
+exactly these, with the descriptions, and hand the values back to :func:`settings_from_values`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .core.control import ControllerGains, CtcController
+from .core.errors import ParameterError
+from .core.formation import SHAPES, Formation, VirtualStructure, shape_offsets
+from .core.noise import MeasurementNoise, NoiseSettings
+from .core.plant import Friction, Plant, PlantState, Push
+from .core.robot import RobotParams
+from .core.stepper import RobotUnit, TeamStepper
+from .core.trajectory import TRAJECTORY_TYPES, Trajectory, make_trajectory
+
+DOUBLE, INTEGER, STRING, BOOL, DOUBLES, STRINGS = (
+    "double", "integer", "string", "bool", "double_array", "string_array"
+)
+TIME_MODES = ("lockstep", "realtime")
+CONTROLLER_MODES = ("virtual_structure",)
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSpec:
+    """One parameter: its ROS name, type, default and a description with units."""
+
+    name: str
+    type: str
+    default: Any
+    description: str
+
+
+_P = ParamSpec
+PARAMETERS: tuple[ParamSpec, ...] = (
+    _P("scenario.name", STRING, "custom", "Scenario name, written into the bag's metadata"),
+    _P("scenario.duration", DOUBLE, 188.5, "Simulated time of the run (s), > 0"),
+    _P("scenario.control_period", DOUBLE, 0.01, "Control period D and lockstep step (s), > 0"),
+    _P("scenario.integration_step", DOUBLE, 0.001, "RK4 substep of the plant (s), > 0"),
+    _P("scenario.time_mode", STRING, "lockstep", "lockstep (sim time, deterministic) or realtime"),
+    _P("scenario.step_timeout", DOUBLE, 10.0,
+       "Lockstep: how long a node waits for an input before it gives up (s), > 0"),
+    _P("robot.wheel_radius", DOUBLE, 0.025, "Wheel radius r (m), > 0"),
+    _P("robot.half_axle", DOUBLE, 0.1, "Half the axle length b, wheel centre to A (m), > 0"),
+    _P("robot.com_offset", DOUBLE, 0.05, "Distance d from A forward to the centre of mass (m)"),
+    _P("robot.body_mass", DOUBLE, 3.0, "Body mass m_c without wheels (kg), > 0"),
+    _P("robot.wheel_mass", DOUBLE, 0.01, "Mass m_w of one wheel with its motor (kg), >= 0"),
+    _P("robot.body_inertia", DOUBLE, 0.0327, "Body inertia I_c about the vertical through C (kg m^2)"),
+    _P("robot.wheel_inertia", DOUBLE, 3.125e-6, "Wheel inertia I_w about its axle (kg m^2), > 0"),
+    _P("robot.wheel_diameter_inertia", DOUBLE, 1.575e-6,
+       "Wheel inertia I_m about a diameter (kg m^2), >= 0"),
+    _P("robot.max_wheel_torque", DOUBLE, 0.0, "Motor torque limit (N m); 0 = no limit"),
+    _P("disturbance.coulomb_friction", DOUBLE, 0.0, "Coulomb friction c_cu per wheel (N m)"),
+    _P("disturbance.viscous_friction", DOUBLE, 0.0, "Viscous friction c_v per wheel (N m s/rad)"),
+    _P("noise.position_stddev", DOUBLE, 0.0, "Measured position noise sigma on x and y (m)"),
+    _P("noise.heading_stddev", DOUBLE, 0.0, "Measured heading noise sigma (rad)"),
+    _P("noise.wheel_speed_stddev", DOUBLE, 0.0, "Measured wheel speed noise sigma (rad/s)"),
+    _P("noise.seed", INTEGER, 1, "Base seed; robot i draws from the stream (seed, i)"),
+    _P("push.robot", STRING, "", "Robot that gets pushed ('' = no push)"),
+    _P("push.start", DOUBLE, 0.0, "Push start time (s)"),
+    _P("push.duration", DOUBLE, 0.0, "Push duration (s); 0 = no push"),
+    _P("push.torque", DOUBLES, [0.0, 0.0], "Push torque on [right, left] wheel (N m)"),
+    _P("trajectory.type", STRING, "circle", "circle, figure_eight, line or lemniscate"),
+    _P("trajectory.amplitude", DOUBLES, [4.0, 4.0],
+       "circle/figure_eight: [ax, ay] in x = ax sin(s/tx), y = ay cos(s/ty) (m); "
+       "lemniscate: [a, unused]"),
+    _P("trajectory.time_scale", DOUBLES, [30.0, 30.0],
+       "circle/figure_eight: [tx, ty] (s); lemniscate: [T, unused], one lap 2 pi T"),
+    _P("trajectory.center", DOUBLES, [0.0, 0.0], "Centre (or the line's start) [x, y] (m)"),
+    _P("trajectory.speed", DOUBLE, 0.5, "line: speed (m/s), > 0"),
+    _P("trajectory.heading", DOUBLE, 0.0, "line: direction (rad)"),
+    _P("formation.robots", STRINGS, ["robot1", "robot2", "robot3"],
+       "Robot names (= namespaces); the first is the leader"),
+    _P("formation.shape", STRING, "custom", "custom (offsets_x/y) or " + ", ".join(SHAPES[1:])),
+    _P("formation.size", DOUBLE, 0.5, "Size of a named shape (m), > 0"),
+    _P("formation.offsets_x", DOUBLES, [0.0, -0.5, -0.5],
+       "custom shape: slot x offsets in the structure frame, forward (m)"),
+    _P("formation.offsets_y", DOUBLES, [0.0, 0.5, -0.5],
+       "custom shape: slot y offsets in the structure frame, left (m)"),
+    _P("formation.feedback_gain", DOUBLE, 0.0,
+       "Formation feedback K_F in ds/dt = 1/(1 + K_F E) (1/m); 0 = off"),
+    _P("formation.morph_shape", STRING, "", "Shape to morph into ('' = no morph)"),
+    _P("formation.morph_size", DOUBLE, 0.5, "Size of the shape morphed into (m)"),
+    _P("formation.morph_start", DOUBLE, 0.0, "Structure time at which the morph starts (s)"),
+    _P("formation.morph_duration", DOUBLE, 10.0, "Duration of the morph (s), > 0"),
+    _P("controller.mode", STRING, "virtual_structure", "Controller mode: virtual_structure"),
+    _P("controller.control_point", DOUBLE, 0.05, "Distance l of the control point ahead of A (m)"),
+    _P("controller.outer_gain", DOUBLES, [10.0, 10.0], "Outer-loop gain K = diag(kx, ky) (1/s)"),
+    _P("controller.kp", DOUBLE, 900.0, "CTC wheel-angle gain K_p (1/s^2)"),
+    _P("controller.kd", DOUBLE, 60.0, "CTC wheel-speed gain K_d (1/s)"),
+    _P("controller.spring", DOUBLE, 0.0, "Virtual-structure spring k_S on the control point (N/m)"),
+    _P("controller.damper", DOUBLE, 0.0, "Virtual-structure damper k_D (N s/m)"),
+)
+SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioSettings:
+    """Run-wide settings: name, duration (s), periods (s), time mode and lockstep timeout (s)."""
+
+    name: str
+    duration: float
+    control_period: float
+    integration_step: float
+    time_mode: str
+    step_timeout: float
+
+    @property
+    def period_ns(self) -> int:
+        """The control period in integer nanoseconds (stamps are k * period_ns)."""
+        return round(self.control_period * 1e9)
+
+    @property
+    def steps(self) -> int:
+        """Number of control periods in the run: the last stamp is steps * period_ns."""
+        return round(self.duration / self.control_period)
+
+
+@dataclass(frozen=True, slots=True)
+class Settings:
+    """Everything a scenario says, validated and typed."""
+
+    scenario: ScenarioSettings
+    robot: RobotParams
+    max_wheel_torque: float
+    friction: Friction
+    noise: NoiseSettings
+    push_robot: str
+    push: Push
+    trajectory: Trajectory
+    formation: Formation
+    feedback_gain: float
+    controller_mode: str
+    gains: ControllerGains
+    values: Mapping[str, Any]
+
+    @property
+    def robots(self) -> tuple[str, ...]:
+        """Robot names, leader first."""
+        return self.formation.robots
+
+    def robot_index(self, robot: str) -> int:
+        """Position of a robot in the formation (0 = leader)."""
+        try:
+            return self.formation.robots.index(robot)
+        except ValueError:
+            raise ParameterError(
+                "formation.robots", f"robot {robot!r} is not in {list(self.formation.robots)}"
+            ) from None
+
+    def push_for(self, robot: str) -> Push | None:
+        """The push acting on this robot, if any."""
+        return self.push if self.push_robot == robot else None
+
+    def virtual_structure(self) -> VirtualStructure:
+        """A fresh virtual structure at s = 0."""
+        return VirtualStructure(
+            self.trajectory, self.formation, self.scenario.control_period, self.feedback_gain
+        )
+
+    def initial_state(self, robot: str) -> PlantState:
+        """Where a robot starts: at rest on its slot, with the structure's initial heading."""
+        vs = self.virtual_structure()
+        slot = vs.initial_slots()[self.robot_index(robot)]
+        return PlantState(slot.x, slot.y, vs.initial_heading())
+
+    def robot_unit(self, robot: str) -> RobotUnit:
+        """The plant of one robot with its sensors, at its initial state."""
+        plant = Plant(
+            self.robot, self.initial_state(robot), self.friction, self.max_wheel_torque,
+            self.scenario.integration_step, self.push_for(robot),
+        )
+        return RobotUnit(plant, MeasurementNoise(self.noise, self.robot_index(robot), self.robot))
+
+    def controller(self, robot: str) -> CtcController:
+        """The controller of one robot (it knows the robot's model, never the friction)."""
+        self.robot_index(robot)
+        return CtcController(self.robot, self.gains, self.scenario.control_period)
+
+    def stepper(self) -> TeamStepper:
+        """The whole team in lockstep, at step 0."""
+        return TeamStepper(
+            [self.robot_unit(r) for r in self.robots],
+            self.virtual_structure(),
+            [self.controller(r) for r in self.robots],
+            self.scenario.control_period,
+            self.scenario.steps,
+        )
+
+
+# -- type checking ------------------------------------------------------------------------
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def check_type(spec: ParamSpec, value: Any) -> Any:
+    """Return value converted to the spec's type, or raise ParameterError naming it."""
+    t = spec.type
+    bad = ParameterError(spec.name, f"must be {_article(t)}, got {value!r}")
+    if t == DOUBLE:
+        if not _is_number(value):
+            raise bad
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(spec.name, f"must be finite, got {value!r}")
+        return value
+    if t == INTEGER:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return value
+    if t == STRING:
+        if not isinstance(value, str):
+            raise bad
+        return value
+    if t == BOOL:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if t in (DOUBLES, STRINGS):
+        if not isinstance(value, (list, tuple)):
+            raise bad
+        ok = _is_number if t == DOUBLES else (lambda v: isinstance(v, str))
+        if not all(ok(v) for v in value):
+            raise bad
+        if t == DOUBLES:
+            value = [float(v) for v in value]
+            if not all(math.isfinite(v) for v in value):
+                raise ParameterError(spec.name, f"must hold finite numbers, got {value!r}")
+        return list(value)
+    raise AssertionError(t)
+
+
+def _article(t: str) -> str:
+    return {
+        DOUBLE: "a number", INTEGER: "an integer", STRING: "a string", BOOL: "true or false",
+        DOUBLES: "a list of numbers", STRINGS: "a list of strings",
+    }[t]
+
+
+def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ParameterError(name, f"must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _positive(name: str, value: float) -> float:
+    if not value > 0:
+        raise ParameterError(name, f"must be > 0, got {value!r}")
+    return value
+
+
+def _pair(name: str, values: list[float]) -> tuple[float, float]:
+    if len(values) != 2:
+        raise ParameterError(name, f"must hold 2 numbers, got {len(values)}")
+    return values[0], values[1]
+
+
+# -- building settings ----------------------------------------------------------------------
+def settings_from_values(values: Mapping[str, Any]) -> Settings:
+    """Validate flat parameter values (missing ones take their defaults) into Settings.
+
+    Raises:
+        ParameterError: one line naming the first parameter at fault.
+    """
+    for name in values:
+        if name not in SPECS:
+            raise ParameterError(name, "unknown parameter")
+    v = {p.name: check_type(p, values.get(p.name, p.default)) for p in PARAMETERS}
+
+    period = _positive("scenario.control_period", v["scenario.control_period"])
+    duration = _positive("scenario.duration", v["scenario.duration"])
+    substep = _positive("scenario.integration_step", v["scenario.integration_step"])
+    if substep > period:
+        raise ParameterError(
+            "scenario.integration_step", f"must be <= scenario.control_period ({period}), got {substep}"
+        )
+    scenario = ScenarioSettings(
+        name=v["scenario.name"],
+        duration=duration,
+        control_period=period,
+        integration_step=substep,
+        time_mode=_choice("scenario.time_mode", v["scenario.time_mode"], TIME_MODES),
+        step_timeout=_positive("scenario.step_timeout", v["scenario.step_timeout"]),
+    )
+    robot = RobotParams(
+        **{k.split(".", 1)[1]: v[k] for k in SPECS if k.startswith("robot.") and k != "robot.max_wheel_torque"}
+    )
+    max_torque = v["robot.max_wheel_torque"]
+    if max_torque < 0:
+        raise ParameterError("robot.max_wheel_torque", f"must be >= 0, got {max_torque!r}")
+    friction = Friction(v["disturbance.coulomb_friction"], v["disturbance.viscous_friction"])
+    noise = NoiseSettings(
+        v["noise.position_stddev"], v["noise.heading_stddev"], v["noise.wheel_speed_stddev"],
+        v["noise.seed"],
+    )
+    robots = tuple(v["formation.robots"])
+    offsets = _offsets(v, "formation.shape", "formation.size", robots, custom=True)
+    target = None
+    if v["formation.morph_shape"]:
+        target = _offsets(v, "formation.morph_shape", "formation.morph_size", robots, custom=False)
+    formation = Formation(
+        robots, offsets, target, v["formation.morph_start"], v["formation.morph_duration"]
+    )
+    push_robot = v["push.robot"]
+    if push_robot and push_robot not in robots:
+        raise ParameterError("push.robot", f"{push_robot!r} is not one of {list(robots)}")
+    push = Push(v["push.start"], v["push.duration"], *_pair("push.torque", v["push.torque"]))
+    trajectory = make_trajectory(
+        _choice("trajectory.type", v["trajectory.type"], TRAJECTORY_TYPES),
+        _pair("trajectory.amplitude", v["trajectory.amplitude"]),
+        _pair("trajectory.time_scale", v["trajectory.time_scale"]),
+        _pair("trajectory.center", v["trajectory.center"]),
+        v["trajectory.speed"],
+        v["trajectory.heading"],
+    )
+    gains = ControllerGains(
+        v["controller.control_point"],
+        _pair("controller.outer_gain", v["controller.outer_gain"]),
+        v["controller.kp"], v["controller.kd"], v["controller.spring"], v["controller.damper"],
+    )
+    feedback_gain = v["formation.feedback_gain"]
+    if feedback_gain < 0:
+        raise ParameterError("formation.feedback_gain", f"must be >= 0, got {feedback_gain!r}")
+    return Settings(
+        scenario=scenario,
+        robot=robot,
+        max_wheel_torque=max_torque,
+        friction=friction,
+        noise=noise,
+        push_robot=push_robot,
+        push=push,
+        trajectory=trajectory,
+        formation=formation,
+        feedback_gain=feedback_gain,
+        controller_mode=_choice("controller.mode", v["controller.mode"], CONTROLLER_MODES),
+        gains=gains,
+        values=v,
+    )
+
+
+def _offsets(
+    v: Mapping[str, Any], shape_key: str, size_key: str, robots: tuple[str, ...], custom: bool
+) -> tuple[tuple[float, float], ...]:
+    shape = v[shape_key]
+    if custom and shape == "custom":
+        xs, ys = v["formation.offsets_x"], v["formation.offsets_y"]
+        for key, arr in (("formation.offsets_x", xs), ("formation.offsets_y", ys)):
+            if len(arr) != len(robots):
+                raise ParameterError(
+                    key, f"needs {len(robots)} values (one per robot in formation.robots), got {len(arr)}"
+                )
+        return tuple(zip(xs, ys))
+    _choice(shape_key, shape, SHAPES[1:])
+    return tuple(shape_offsets(shape, len(robots), _positive(size_key, v[size_key])))
+
+
+# -- parameter files --------------------------------------------------------------------------
+def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any], source: str) -> None:
+    for key, value in tree.items():
+        if not isinstance(key, str):
+            raise ParameterError(f"{prefix}{key}", f"parameter names must be strings in {source}")
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            _flatten(name + ".", value, out, source)
+        else:
+            out[name] = value
+
+
+def read_parameter_file(path: str | Path) -> dict[str, Any]:
+    """Flat parameter values from a ROS 2 parameter file (safe YAML loader).
+
+    Every node section's ``ros__parameters`` is read (``/**`` and any node name); a name set in
+    two sections must agree. Raises ParameterError naming the file on any problem.
+    """
+    path = Path(path)
+    label = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ParameterError("--config", f"parameter file {label} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError("--config", f"cannot read parameter file {label}: {exc}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        line = f" at line {where.line + 1}" if where is not None else ""
+        raise ParameterError("--config", f"{label} is not valid YAML{line}") from None
+    if not isinstance(doc, Mapping) or not doc:
+        raise ParameterError("--config", f"{label} is not a ROS 2 parameter file (no node sections)")
+    out: dict[str, Any] = {}
+    for node, section in doc.items():
+        if not isinstance(section, Mapping) or "ros__parameters" not in section:
+            raise ParameterError(
+                "--config", f"{label}: section {node!r} has no 'ros__parameters' map"
+            )
+        params = section["ros__parameters"]
+        if not isinstance(params, Mapping):
+            raise ParameterError("--config", f"{label}: {node}.ros__parameters is not a map")
+        flat: dict[str, Any] = {}
+        _flatten("", params, flat, label)
+        for name, value in flat.items():
+            if name in out and out[name] != value:
+                raise ParameterError(name, f"set twice with different values in {label}")
+            out[name] = value
+    return out
+
+
+def config_dir() -> Path:
+    """The folder that holds the scenario files (installed share/ or the source tree's config/)."""
+    here = Path(__file__).resolve().parent
+    candidates = [here.parent / "config"]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory("ddmr_formation_ros")) / "config")
+    except Exception:  # noqa: BLE001 - the index is optional: pip installs have no ROS env
+        pass
+    import sys
+
+    candidates.append(Path(sys.prefix) / "share" / "ddmr_formation_ros" / "config")
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return candidates[0]
+
+
+def scenario_names() -> list[str]:
+    """The scenarios shipped in config/ (file stems)."""
+    return sorted(p.stem for p in config_dir().glob("*.yaml"))
+
+
+def scenario_file(name: str) -> Path:
+    """Path of a shipped scenario, or ParameterError listing the known ones."""
+    path = config_dir() / f"{name}.yaml"
+    if not name or "/" in name or not path.is_file():
+        raise ParameterError(
+            "--scenario", f"unknown scenario {name!r}; known: {', '.join(scenario_names())}"
+        )
+    return path
+
+
+def load_settings(scenario: str | None = None, config: str | Path | None = None,
+                  overrides: Mapping[str, Any] | None = None) -> tuple[Settings, Path]:
+    """Settings from a shipped scenario name or a parameter file, plus overrides.
+
+    Returns the settings and the parameter file they came from.
+    """
+    if (scenario is None) == (config is None):
+        raise ParameterError("--scenario", "give exactly one of --scenario NAME or --config FILE")
+    path = scenario_file(scenario) if scenario is not None else Path(config)
+    values = read_parameter_file(path)
+    if overrides:
+        values.update(overrides)
+    return settings_from_values(values), path
