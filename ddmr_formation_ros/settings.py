@@ -27,7 +27,12 @@ from .core.stepper import RobotUnit, TeamStepper
 from .core.trajectory import TRAJECTORY_TYPES, Trajectory, make_trajectory
 
 DOUBLE, INTEGER, STRING, BOOL, DOUBLES, STRINGS = (
-    "double", "integer", "string", "bool", "double_array", "string_array"
+    "double",
+    "integer",
+    "string",
+    "bool",
+    "double_array",
+    "string_array",
 )
 TIME_MODES = ("lockstep", "realtime")
 CONTROLLER_MODES = ("virtual_structure",)
@@ -50,17 +55,55 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _P("scenario.control_period", DOUBLE, 0.01, "Control period D and lockstep step (s), > 0"),
     _P("scenario.integration_step", DOUBLE, 0.001, "RK4 substep of the plant (s), > 0"),
     _P("scenario.time_mode", STRING, "lockstep", "lockstep (sim time, deterministic) or realtime"),
-    _P("scenario.step_timeout", DOUBLE, 10.0,
-       "Lockstep: how long a node waits for an input before it gives up (s), > 0"),
+    _P(
+        "scenario.step_timeout",
+        DOUBLE,
+        10.0,
+        "Lockstep: how long a node waits for an input before it gives up (s), > 0",
+    ),
+    _P(
+        "formation.marker_period",
+        DOUBLE,
+        0.1,
+        "Publish /formation/markers every this many seconds of sim time (0 = every step)",
+    ),
+    _P(
+        "graph.record",
+        BOOL,
+        False,
+        "Lockstep: a recorder takes part, so every publisher waits for it before step 0",
+    ),
+    _P(
+        "graph.start_timeout",
+        DOUBLE,
+        60.0,
+        "Lockstep: how long a node waits for its peers to be matched before step 0 (s)",
+    ),
+    _P("graph.executor", STRING, "single_threaded", "rclpy executor: single_threaded or events"),
+    _P(
+        "graph.input_timeout",
+        DOUBLE,
+        0.1,
+        "Real time: a controller whose inputs are older than this commands zero torque (s)",
+    ),
     _P("robot.wheel_radius", DOUBLE, 0.025, "Wheel radius r (m), > 0"),
     _P("robot.half_axle", DOUBLE, 0.1, "Half the axle length b, wheel centre to A (m), > 0"),
     _P("robot.com_offset", DOUBLE, 0.05, "Distance d from A forward to the centre of mass (m)"),
     _P("robot.body_mass", DOUBLE, 3.0, "Body mass m_c without wheels (kg), > 0"),
     _P("robot.wheel_mass", DOUBLE, 0.01, "Mass m_w of one wheel with its motor (kg), >= 0"),
-    _P("robot.body_inertia", DOUBLE, 0.0327, "Body inertia I_c about the vertical through C (kg m^2)"),
+    _P(
+        "robot.body_inertia",
+        DOUBLE,
+        0.0327,
+        "Body inertia I_c about the vertical through C (kg m^2)",
+    ),
     _P("robot.wheel_inertia", DOUBLE, 3.125e-6, "Wheel inertia I_w about its axle (kg m^2), > 0"),
-    _P("robot.wheel_diameter_inertia", DOUBLE, 1.575e-6,
-       "Wheel inertia I_m about a diameter (kg m^2), >= 0"),
+    _P(
+        "robot.wheel_diameter_inertia",
+        DOUBLE,
+        1.575e-6,
+        "Wheel inertia I_m about a diameter (kg m^2), >= 0",
+    ),
     _P("robot.max_wheel_torque", DOUBLE, 0.0, "Motor torque limit (N m); 0 = no limit"),
     _P("disturbance.coulomb_friction", DOUBLE, 0.0, "Coulomb friction c_cu per wheel (N m)"),
     _P("disturbance.viscous_friction", DOUBLE, 0.0, "Viscous friction c_v per wheel (N m s/rad)"),
@@ -73,24 +116,48 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _P("push.duration", DOUBLE, 0.0, "Push duration (s); 0 = no push"),
     _P("push.torque", DOUBLES, [0.0, 0.0], "Push torque on [right, left] wheel (N m)"),
     _P("trajectory.type", STRING, "circle", "circle, figure_eight, line or lemniscate"),
-    _P("trajectory.amplitude", DOUBLES, [4.0, 4.0],
-       "circle/figure_eight: [ax, ay] in x = ax sin(s/tx), y = ay cos(s/ty) (m); "
-       "lemniscate: [a, unused]"),
-    _P("trajectory.time_scale", DOUBLES, [30.0, 30.0],
-       "circle/figure_eight: [tx, ty] (s); lemniscate: [T, unused], one lap 2 pi T"),
+    _P(
+        "trajectory.amplitude",
+        DOUBLES,
+        [4.0, 4.0],
+        "circle/figure_eight: [ax, ay] in x = ax sin(s/tx), y = ay cos(s/ty) (m); "
+        "lemniscate: [a, unused]",
+    ),
+    _P(
+        "trajectory.time_scale",
+        DOUBLES,
+        [30.0, 30.0],
+        "circle/figure_eight: [tx, ty] (s); lemniscate: [T, unused], one lap 2 pi T",
+    ),
     _P("trajectory.center", DOUBLES, [0.0, 0.0], "Centre (or the line's start) [x, y] (m)"),
     _P("trajectory.speed", DOUBLE, 0.5, "line: speed (m/s), > 0"),
     _P("trajectory.heading", DOUBLE, 0.0, "line: direction (rad)"),
-    _P("formation.robots", STRINGS, ["robot1", "robot2", "robot3"],
-       "Robot names (= namespaces); the first is the leader"),
+    _P(
+        "formation.robots",
+        STRINGS,
+        ["robot1", "robot2", "robot3"],
+        "Robot names (= namespaces); the first is the leader",
+    ),
     _P("formation.shape", STRING, "custom", "custom (offsets_x/y) or " + ", ".join(SHAPES[1:])),
     _P("formation.size", DOUBLE, 0.5, "Size of a named shape (m), > 0"),
-    _P("formation.offsets_x", DOUBLES, [0.0, -0.5, -0.5],
-       "custom shape: slot x offsets in the structure frame, forward (m)"),
-    _P("formation.offsets_y", DOUBLES, [0.0, 0.5, -0.5],
-       "custom shape: slot y offsets in the structure frame, left (m)"),
-    _P("formation.feedback_gain", DOUBLE, 0.0,
-       "Formation feedback K_F in ds/dt = 1/(1 + K_F E) (1/m); 0 = off"),
+    _P(
+        "formation.offsets_x",
+        DOUBLES,
+        [0.0, -0.5, -0.5],
+        "custom shape: slot x offsets in the structure frame, forward (m)",
+    ),
+    _P(
+        "formation.offsets_y",
+        DOUBLES,
+        [0.0, 0.5, -0.5],
+        "custom shape: slot y offsets in the structure frame, left (m)",
+    ),
+    _P(
+        "formation.feedback_gain",
+        DOUBLE,
+        0.0,
+        "Formation feedback K_F in ds/dt = 1/(1 + K_F E) (1/m); 0 = off",
+    ),
     _P("formation.morph_shape", STRING, "", "Shape to morph into ('' = no morph)"),
     _P("formation.morph_size", DOUBLE, 0.5, "Size of the shape morphed into (m)"),
     _P("formation.morph_start", DOUBLE, 0.0, "Structure time at which the morph starts (s)"),
@@ -116,6 +183,7 @@ class ScenarioSettings:
     integration_step: float
     time_mode: str
     step_timeout: float
+    marker_period: float
 
     @property
     def period_ns(self) -> int:
@@ -129,10 +197,24 @@ class ScenarioSettings:
 
 
 @dataclass(frozen=True, slots=True)
+class GraphSettings:
+    """How the nodes of the graph run: recorder taking part, timeouts (s), executor."""
+
+    record: bool
+    start_timeout: float
+    executor: str
+    input_timeout: float
+
+
+EXECUTORS = ("single_threaded", "events")
+
+
+@dataclass(frozen=True, slots=True)
 class Settings:
     """Everything a scenario says, validated and typed."""
 
     scenario: ScenarioSettings
+    graph: GraphSettings
     robot: RobotParams
     max_wheel_torque: float
     friction: Friction
@@ -179,8 +261,12 @@ class Settings:
     def robot_unit(self, robot: str) -> RobotUnit:
         """The plant of one robot with its sensors, at its initial state."""
         plant = Plant(
-            self.robot, self.initial_state(robot), self.friction, self.max_wheel_torque,
-            self.scenario.integration_step, self.push_for(robot),
+            self.robot,
+            self.initial_state(robot),
+            self.friction,
+            self.max_wheel_torque,
+            self.scenario.integration_step,
+            self.push_for(robot),
         )
         return RobotUnit(plant, MeasurementNoise(self.noise, self.robot_index(robot), self.robot))
 
@@ -244,8 +330,12 @@ def check_type(spec: ParamSpec, value: Any) -> Any:
 
 def _article(t: str) -> str:
     return {
-        DOUBLE: "a number", INTEGER: "an integer", STRING: "a string", BOOL: "true or false",
-        DOUBLES: "a list of numbers", STRINGS: "a list of strings",
+        DOUBLE: "a number",
+        INTEGER: "an integer",
+        STRING: "a string",
+        BOOL: "true or false",
+        DOUBLES: "a list of numbers",
+        STRINGS: "a list of strings",
     }[t]
 
 
@@ -258,6 +348,12 @@ def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
 def _positive(name: str, value: float) -> float:
     if not value > 0:
         raise ParameterError(name, f"must be > 0, got {value!r}")
+    return value
+
+
+def _nonnegative(name: str, value: float) -> float:
+    if not value >= 0:
+        raise ParameterError(name, f"must be >= 0, got {value!r}")
     return value
 
 
@@ -284,7 +380,8 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
     substep = _positive("scenario.integration_step", v["scenario.integration_step"])
     if substep > period:
         raise ParameterError(
-            "scenario.integration_step", f"must be <= scenario.control_period ({period}), got {substep}"
+            "scenario.integration_step",
+            f"must be <= scenario.control_period ({period}), got {substep}",
         )
     scenario = ScenarioSettings(
         name=v["scenario.name"],
@@ -293,16 +390,23 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         integration_step=substep,
         time_mode=_choice("scenario.time_mode", v["scenario.time_mode"], TIME_MODES),
         step_timeout=_positive("scenario.step_timeout", v["scenario.step_timeout"]),
+        marker_period=_nonnegative("formation.marker_period", v["formation.marker_period"]),
     )
     robot = RobotParams(
-        **{k.split(".", 1)[1]: v[k] for k in SPECS if k.startswith("robot.") and k != "robot.max_wheel_torque"}
+        **{
+            k.split(".", 1)[1]: v[k]
+            for k in SPECS
+            if k.startswith("robot.") and k != "robot.max_wheel_torque"
+        }
     )
     max_torque = v["robot.max_wheel_torque"]
     if max_torque < 0:
         raise ParameterError("robot.max_wheel_torque", f"must be >= 0, got {max_torque!r}")
     friction = Friction(v["disturbance.coulomb_friction"], v["disturbance.viscous_friction"])
     noise = NoiseSettings(
-        v["noise.position_stddev"], v["noise.heading_stddev"], v["noise.wheel_speed_stddev"],
+        v["noise.position_stddev"],
+        v["noise.heading_stddev"],
+        v["noise.wheel_speed_stddev"],
         v["noise.seed"],
     )
     robots = tuple(v["formation.robots"])
@@ -328,13 +432,23 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
     gains = ControllerGains(
         v["controller.control_point"],
         _pair("controller.outer_gain", v["controller.outer_gain"]),
-        v["controller.kp"], v["controller.kd"], v["controller.spring"], v["controller.damper"],
+        v["controller.kp"],
+        v["controller.kd"],
+        v["controller.spring"],
+        v["controller.damper"],
     )
     feedback_gain = v["formation.feedback_gain"]
     if feedback_gain < 0:
         raise ParameterError("formation.feedback_gain", f"must be >= 0, got {feedback_gain!r}")
+    graph = GraphSettings(
+        record=v["graph.record"],
+        start_timeout=_positive("graph.start_timeout", v["graph.start_timeout"]),
+        executor=_choice("graph.executor", v["graph.executor"], EXECUTORS),
+        input_timeout=_positive("graph.input_timeout", v["graph.input_timeout"]),
+    )
     return Settings(
         scenario=scenario,
+        graph=graph,
         robot=robot,
         max_wheel_torque=max_torque,
         friction=friction,
@@ -359,7 +473,8 @@ def _offsets(
         for key, arr in (("formation.offsets_x", xs), ("formation.offsets_y", ys)):
             if len(arr) != len(robots):
                 raise ParameterError(
-                    key, f"needs {len(robots)} values (one per robot in formation.robots), got {len(arr)}"
+                    key,
+                    f"needs {len(robots)} values (one per robot in formation.robots), got {len(arr)}",
                 )
         return tuple(zip(xs, ys))
     _choice(shape_key, shape, SHAPES[1:])
@@ -399,7 +514,9 @@ def read_parameter_file(path: str | Path) -> dict[str, Any]:
         line = f" at line {where.line + 1}" if where is not None else ""
         raise ParameterError("--config", f"{label} is not valid YAML{line}") from None
     if not isinstance(doc, Mapping) or not doc:
-        raise ParameterError("--config", f"{label} is not a ROS 2 parameter file (no node sections)")
+        raise ParameterError(
+            "--config", f"{label} is not a ROS 2 parameter file (no node sections)"
+        )
     out: dict[str, Any] = {}
     for node, section in doc.items():
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
@@ -452,8 +569,11 @@ def scenario_file(name: str) -> Path:
     return path
 
 
-def load_settings(scenario: str | None = None, config: str | Path | None = None,
-                  overrides: Mapping[str, Any] | None = None) -> tuple[Settings, Path]:
+def load_settings(
+    scenario: str | None = None,
+    config: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> tuple[Settings, Path]:
     """Settings from a shipped scenario name or a parameter file, plus overrides.
 
     Returns the settings and the parameter file they came from.

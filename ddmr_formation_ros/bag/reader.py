@@ -1,0 +1,407 @@
+"""Read rosbag2 MCAP bags (a bag directory or a single ``.mcap`` file) with rosbags.
+
+:func:`open_bag` validates the path and says in one line (:class:`BagError`) why it is not a
+readable bag; :func:`iter_messages` yields deserialized messages; :func:`read_run` gathers
+what the metrics and plots need as numpy arrays. Works on any bag of the contract, whether
+the graph (bag_recorder_node) or ``simulate`` wrote it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Iterable, Iterator
+from contextlib import suppress
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection, MessageDefinitionFormat
+from rosbags.rosbag2 import ReaderError
+from rosbags.rosbag2.storage_mcap import McapReader
+from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from ddmr_formation_ros.bag.errors import BagError
+from ddmr_formation_ros.conversions import (
+    stamp_ns,
+    torques_from_command,
+    wheels_from_joint_state,
+    yaw_from_quaternion,
+)
+
+__all__ = ["Bag", "RobotRun", "RunData", "iter_messages", "open_bag", "read_run"]
+
+SUPPORTED_VERSIONS = range(5, 10)
+"""rosbag2 metadata versions read here (MCAP exists since version 5; Jazzy writes 9)."""
+
+_REINDEX_HINT = "`ddmr-formation reindex` may recover it"
+
+
+# ---------------------------------------------------------------------------------- opening
+
+
+def _check_metadata(path: Path) -> None:
+    """Check metadata.yaml of bag directory ``path`` before rosbags opens it.
+
+    Raises:
+        BagError: missing or unreadable metadata, unsupported version, storage other than
+            MCAP, or a missing or empty data file.
+    """
+    meta_path = path / "metadata.yaml"
+    if not meta_path.is_file():
+        mcaps = sorted(p.name for p in path.glob("*.mcap"))
+        hint = f"; it holds {', '.join(mcaps)}: {_REINDEX_HINT}" if mcaps else ""
+        raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml){hint}")
+    try:
+        document = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise BagError(f"{meta_path}: unreadable metadata ({first})") from None
+    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f"{meta_path}: not rosbag2 metadata (no rosbag2_bagfile_information)")
+    version = info.get("version")
+    if not isinstance(version, int) or version not in SUPPORTED_VERSIONS:
+        raise BagError(
+            f"{meta_path}: unsupported rosbag2 metadata version {version!r} "
+            f"(supported {SUPPORTED_VERSIONS.start}..{SUPPORTED_VERSIONS.stop - 1})"
+        )
+    storage = info.get("storage_identifier")
+    if storage != "mcap":
+        raise BagError(f"{meta_path}: storage {storage!r} is not mcap")
+    files = info.get("relative_file_paths") or []
+    if not files:
+        raise BagError(f"{meta_path}: lists no data file")
+    for name in files:
+        data = path / Path(str(name)).name
+        if not data.is_file():
+            raise BagError(f"{path}: data file {data.name} listed in metadata.yaml is missing")
+        if data.stat().st_size == 0:
+            raise BagError(f"{data}: MCAP file is empty")
+
+
+def _typestore_from(connections: Iterable[Connection]) -> Typestore:
+    """Build a type store from the definitions stored in the bag (Jazzy's where none)."""
+    types: dict[str, Any] = {}
+    missing = False
+    for connection in connections:
+        definition = connection.msgdef
+        if definition.format == MessageDefinitionFormat.MSG and definition.data:
+            types.update(get_types_from_msg(definition.data, connection.msgtype))
+        else:
+            missing = True
+    store = get_typestore(Stores.EMPTY)
+    if missing:
+        types = {**get_typestore(Stores.ROS2_JAZZY).fielddefs, **types}
+    store.register(types)
+    return store
+
+
+class Bag:
+    """An open bag: a rosbag2 directory or a single MCAP file. Use :func:`open_bag`.
+
+    Attributes:
+        path: the bag directory or ``.mcap`` file.
+        topics: topic -> message type, sorted by topic.
+        message_counts: topic -> number of messages.
+        message_count: number of messages in the bag.
+        start_ns, end_ns: log times (int ns) of the first and last message; None when empty.
+    """
+
+    def __init__(self, path: Path) -> None:
+        """Open ``path``; see :func:`open_bag`."""
+        self.path = path
+        self._reader: AnyReader | None = None
+        self._storage: McapReader | None = None
+        try:
+            if path.is_dir():
+                _check_metadata(path)
+                self._reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+                self._reader.open()
+                self._connections = list(self._reader.connections)
+                self._typestore = self._reader.typestore
+            else:
+                self._storage = McapReader(path)
+                self._storage.open()
+                self._connections = list(self._storage.connections)
+                self._typestore = _typestore_from(self._connections)
+        except BagError:
+            raise
+        except (AnyReaderError, ReaderError, TypesysError, OSError, ValueError) as err:
+            self.close()
+            first = (str(err).splitlines() or [type(err).__name__])[0]
+            raise BagError(
+                f"{path}: MCAP data truncated or damaged ({first}); {_REINDEX_HINT}"
+            ) from None
+        counts: dict[str, int] = {}
+        types: dict[str, str] = {}
+        for connection in self._connections:
+            types.setdefault(connection.topic, connection.msgtype)
+            counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
+        self.topics: dict[str, str] = dict(sorted(types.items()))
+        self.message_counts: dict[str, int] = {t: counts[t] for t in self.topics}
+        self.message_count: int = sum(counts.values())
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        if self.message_count:
+            if self._reader is not None:
+                self.start_ns, self.end_ns = self._reader.start_time, self._reader.end_time - 1
+            else:
+                assert self._storage is not None
+                meta = self._storage.metadata
+                self.start_ns, self.end_ns = meta.start_time, meta.end_time - 1
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
+        """Yield (topic, msgtype, log_time_ns, message) in log-time order.
+
+        Args:
+            topics: only these topics (None: all). Unknown topics are ignored.
+
+        Raises:
+            BagError: a record cannot be read or deserialized.
+        """
+        wanted = None if topics is None else set(topics)
+        connections = [c for c in self._connections if wanted is None or c.topic in wanted]
+        if not connections:
+            return
+        deserialize = self._typestore.deserialize_cdr
+        try:
+            if self._reader is not None:
+                source = self._reader.messages(connections=connections)
+            else:
+                assert self._storage is not None
+                source = self._storage.messages(connections)
+            for connection, log_time, raw in source:
+                yield (
+                    connection.topic,
+                    connection.msgtype,
+                    log_time,
+                    deserialize(raw, connection.msgtype),
+                )
+        except (AnyReaderError, ReaderError, OSError, ValueError, TypesysError) as err:
+            first = (str(err).splitlines() or [type(err).__name__])[0]
+            raise BagError(
+                f"{self.path}: cannot read messages ({first}); {_REINDEX_HINT}"
+            ) from None
+
+    def close(self) -> None:
+        """Close the files; later calls do nothing."""
+        reader, self._reader = self._reader, None
+        storage, self._storage = self._storage, None
+        if reader is not None:
+            with suppress(Exception):
+                reader.close()
+        if storage is not None:
+            with suppress(Exception):
+                storage.close()
+
+    def __enter__(self) -> Bag:
+        """Return the open bag."""
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        """Close the bag."""
+        self.close()
+
+
+def open_bag(path: str | os.PathLike[str]) -> Bag:
+    """Open a rosbag2 MCAP bag directory or a single ``.mcap`` file for reading.
+
+    Raises:
+        BagError: one line saying why ``path`` is not a readable bag: missing, not a bag
+            directory, missing metadata, unsupported version, not MCAP, empty or truncated file.
+    """
+    bag_path = Path(path)
+    if not bag_path.exists():
+        raise BagError(f"{bag_path}: no such bag (file or directory)")
+    if bag_path.is_file():
+        if bag_path.suffix != ".mcap":
+            raise BagError(f"{bag_path}: not a bag (expected a rosbag2 directory or .mcap file)")
+        if bag_path.stat().st_size == 0:
+            raise BagError(f"{bag_path}: MCAP file is empty")
+    elif not bag_path.is_dir():
+        raise BagError(f"{bag_path}: not a bag (expected a rosbag2 directory or .mcap file)")
+    return Bag(bag_path)
+
+
+def iter_messages(
+    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[tuple[str, str, int, Any]]:
+    """Yield (topic, msgtype, log_time_ns, message) of the bag at ``path`` in log-time order.
+
+    Messages are rosbags' deserialized dataclasses; their fields are named as in the ROS
+    messages, so :mod:`ddmr_formation_ros.conversions` readers accept them.
+
+    Raises:
+        BagError: see :func:`open_bag`.
+    """
+    with open_bag(path) as bag:
+        yield from bag.messages(topics)
+
+
+# ----------------------------------------------------------------------------------- runs
+
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RobotRun:
+    """One robot's recorded motion, aligned on the stamps of both ground_truth and reference.
+
+    All arrays have one row per stamp; frame world, SI units.
+
+    Attributes:
+        name: robot name (namespace without the leading slash), e.g. ``robot1``.
+        stamp_ns: header stamps (int ns).
+        t: the same stamps in s.
+        x, y, yaw: actual pose of the axle midpoint from ground_truth (m, m, rad).
+        xd, yd, thetad: the slot's desired pose from reference (m, m, rad).
+        torque: commanded torques [right, left] (N m) from wheel_torque_cmd, shape (N, 2),
+            NaN where no command carries the stamp; None when the bag has no such topic.
+        wheel_speed: measured wheel speeds [right, left] (rad/s) from joint_states, shape
+            (N, 2), NaN where missing; None when the bag has no such topic.
+    """
+
+    name: str
+    stamp_ns: NDArray[np.int64]
+    t: FloatArray
+    x: FloatArray
+    y: FloatArray
+    yaw: FloatArray
+    xd: FloatArray
+    yd: FloatArray
+    thetad: FloatArray
+    torque: FloatArray | None
+    wheel_speed: FloatArray | None
+
+
+@dataclass(frozen=True)
+class RunData:
+    """Every robot found in a bag, sorted by name."""
+
+    path: Path
+    robots: dict[str, RobotRun]
+
+    @property
+    def names(self) -> list[str]:
+        """Robot names, sorted."""
+        return list(self.robots)
+
+
+_GROUND_TRUTH = re.compile(r"^/(?P<robot>.+)/ground_truth$")
+
+
+def _pair_or_nan(read: Any, msg: Any) -> tuple[float, float]:
+    """Return ``read(msg)`` as a (right, left) pair, or NaNs when the message is invalid."""
+    try:
+        return read(msg)
+    except (ValueError, TypeError, AttributeError, IndexError):
+        return (math.nan, math.nan)
+
+
+def _speeds(msg: Any) -> tuple[float, float]:
+    """Return (speed_r, speed_l) in rad/s of a joint_states message."""
+    wheels = wheels_from_joint_state(msg)
+    return wheels.speed_r, wheels.speed_l
+
+
+def read_run(path: str | os.PathLike[str]) -> RunData:
+    """Read every robot's actual and desired motion (and torques, wheel speeds) from a bag.
+
+    A robot is any namespace with both ``/<robot>/ground_truth`` and ``/<robot>/reference``.
+    Rows are the header stamps present on both topics, sorted (a repeated stamp keeps its last
+    message). Only the needed topics are read.
+
+    Raises:
+        BagError: see :func:`open_bag`.
+    """
+    with open_bag(path) as bag:
+        robots = sorted(
+            m.group("robot")
+            for topic in bag.topics
+            if (m := _GROUND_TRUTH.match(topic)) and f"/{m.group('robot')}/reference" in bag.topics
+        )
+        actual: dict[str, dict[int, tuple[float, float, float]]] = {r: {} for r in robots}
+        desired: dict[str, dict[int, tuple[float, float, float]]] = {r: {} for r in robots}
+        torque: dict[str, dict[int, tuple[float, float]]] = {}
+        speed: dict[str, dict[int, tuple[float, float]]] = {}
+        handlers: dict[str, tuple[str, str]] = {}
+        for robot in robots:
+            handlers[f"/{robot}/ground_truth"] = (robot, "actual")
+            handlers[f"/{robot}/reference"] = (robot, "desired")
+            if f"/{robot}/wheel_torque_cmd" in bag.topics:
+                handlers[f"/{robot}/wheel_torque_cmd"] = (robot, "torque")
+                torque[robot] = {}
+            if f"/{robot}/joint_states" in bag.topics:
+                handlers[f"/{robot}/joint_states"] = (robot, "speed")
+                speed[robot] = {}
+
+        for topic, _, _, msg in bag.messages(handlers):
+            robot, kind = handlers[topic]
+            stamp = stamp_ns(msg.header.stamp)
+            if kind == "actual":
+                pose = msg.pose.pose
+                q = pose.orientation
+                actual[robot][stamp] = (
+                    pose.position.x,
+                    pose.position.y,
+                    yaw_from_quaternion(q.x, q.y, q.z, q.w),
+                )
+            elif kind == "desired":
+                desired[robot][stamp] = _desired(msg)
+            elif kind == "torque":
+                torque[robot][stamp] = _pair_or_nan(torques_from_command, msg)
+            else:
+                speed[robot][stamp] = _pair_or_nan(_speeds, msg)
+
+    runs: dict[str, RobotRun] = {}
+    for robot in robots:
+        stamps = sorted(actual[robot].keys() & desired[robot].keys())
+        act = np.array([actual[robot][s] for s in stamps], dtype=float).reshape(-1, 3)
+        des = np.array([desired[robot][s] for s in stamps], dtype=float).reshape(-1, 3)
+        stamp_array = np.array(stamps, dtype=np.int64)
+        runs[robot] = RobotRun(
+            name=robot,
+            stamp_ns=stamp_array,
+            t=stamp_array.astype(np.float64) * 1e-9,
+            x=act[:, 0],
+            y=act[:, 1],
+            yaw=act[:, 2],
+            xd=des[:, 0],
+            yd=des[:, 1],
+            thetad=des[:, 2],
+            torque=_aligned(torque.get(robot), stamps),
+            wheel_speed=_aligned(speed.get(robot), stamps),
+        )
+    return RunData(path=Path(path), robots=runs)
+
+
+def _desired(msg: Any) -> tuple[float, float, float]:
+    """Return the desired (x, y, theta) of a reference message; NaNs when it has no point."""
+    try:
+        transform = msg.points[0].transforms[0]
+    except IndexError:
+        return (math.nan, math.nan, math.nan)
+    t, q = transform.translation, transform.rotation
+    return (t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+
+
+def _aligned(values: dict[int, tuple[float, float]] | None, stamps: list[int]) -> FloatArray | None:
+    """Return ``values`` at ``stamps`` as an (N, 2) array, NaN where missing; None if absent."""
+    if values is None:
+        return None
+    nan = (math.nan, math.nan)
+    return np.array([values.get(s, nan) for s in stamps], dtype=float).reshape(-1, 2)

@@ -1,0 +1,1 @@
+"""The ``ddmr-formation`` command line."""

@@ -1,0 +1,170 @@
+"""``ddmr-formation``: one entry point, a subcommand per job.
+
+Each subcommand is a few lines calling the package's modules. Bad input ends with one line on
+stderr naming what is wrong and exit status 2; Ctrl-C with status 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def _prepare_environment() -> None:
+    """Defaults every ROS process of ours needs: localhost discovery and the ament index."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "")
+    if sys.prefix not in prefixes.split(os.pathsep):
+        os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (sys.prefix, prefixes) if p)
+
+
+def _settings(args: argparse.Namespace):
+    from ..settings import load_settings
+
+    overrides = {}
+    if getattr(args, "duration", None) is not None:
+        overrides["scenario.duration"] = args.duration
+    settings, _ = load_settings(args.scenario, args.config, overrides)
+    return settings
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from ..analysis import metrics_from_bag
+    from ..core.metrics import format_table
+    from ..simulate import simulate
+
+    settings = _settings(args)
+    out = Path(args.out)
+    simulate(settings, out, show_progress=not args.quiet)
+    print(f"bag: {out}")
+    print(format_table(metrics_from_bag(out)))
+    return 0
+
+
+def _default_bag(name: str) -> Path:
+    import datetime
+
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{name}-{stamp}"
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    from ..analysis import metrics_from_bag
+    from ..core.metrics import format_table
+    from ..launcher.launch import launch
+    from ..settings import load_settings
+
+    overrides: dict = {}
+    if args.duration is not None:
+        overrides["scenario.duration"] = args.duration
+    if args.realtime:
+        overrides["scenario.time_mode"] = "realtime"
+    settings, params_file = load_settings(args.scenario, args.config, overrides)
+    bag = None if args.no_bag else Path(args.bag or _default_bag(settings.scenario.name))
+    if bag is not None and bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
+        raise CliError(f"{bag}: exists and is not empty; choose a new bag path")
+    result = launch(settings, params_file.resolve(), overrides, bag, args.only or (),
+                    show_progress=not args.quiet)
+    if result.code != 0:
+        if bag is not None and bag.exists():
+            print(f"bag (up to the failure): {bag}", file=sys.stderr)
+        return result.code
+    if bag is not None:
+        print(f"bag: {bag}")
+        print(format_table(metrics_from_bag(bag)))
+    return 0
+
+
+def cmd_metrics(args: argparse.Namespace) -> int:
+    from ..analysis import metrics_from_bag
+    from ..core.metrics import format_table
+
+    m = metrics_from_bag(Path(args.bag))
+    if args.json:
+        print(json.dumps(m.to_json(), indent=2))
+    else:
+        print(format_table(m))
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from ..bench import run_bench
+
+    return run_bench(args)
+
+
+def _add_scenario_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--scenario", help="a shipped scenario: circle, circle_disturbed, eight, ...")
+    g.add_argument("--config", help="a ROS 2 parameter file")
+    p.add_argument("--duration", type=float, help="override scenario.duration (s)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="ddmr-formation",
+        description="Formation control of differential-drive robots as a ROS 2 graph.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("simulate", help="run a scenario without ROS transport, write a bag")
+    _add_scenario_args(p)
+    p.add_argument("--out", required=True, help="bag directory to create (must not hold a bag)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("launch", help="run a scenario through the ROS 2 graph, record a bag")
+    _add_scenario_args(p)
+    p.add_argument("--bag", help="bag directory to create (default runs/<scenario>-<time>)")
+    p.add_argument("--no-bag", action="store_true", help="run without the recorder")
+    p.add_argument("--realtime", action="store_true", help="pace on the wall clock")
+    p.add_argument("--only", action="append", metavar="PART",
+                   help="start only this part (a robot name, planner or recorder); repeatable")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=cmd_launch)
+
+    p = sub.add_parser("metrics", help="tracking and formation metrics of a bag")
+    p.add_argument("bag", help="bag directory (or .mcap file)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=cmd_metrics)
+
+    p = sub.add_parser("bench", help="benchmarks: offline real-time factor")
+    p.add_argument("--scenario", default="circle")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
+    p.add_argument("--runs", type=int, default=5, help="runs; the median is reported")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``ddmr-formation``."""
+    _prepare_environment()
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from ..bag.errors import BagError
+    from ..core.errors import ParameterError
+
+    try:
+        return int(args.func(args) or 0)
+    except (ParameterError, BagError, CliError) as exc:
+        print(f"ddmr-formation {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"ddmr-formation {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

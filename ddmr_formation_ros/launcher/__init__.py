@@ -1,0 +1,1 @@
+"""The Python launcher: starts the graph as processes, supervises them, stops them cleanly."""

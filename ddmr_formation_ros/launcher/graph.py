@@ -1,0 +1,84 @@
+"""Which processes make up the graph, and the command line of each (as ``ros2 run`` would)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..settings import Settings
+
+NODE_MODULES = {
+    "plant_node": "ddmr_formation_ros.nodes.plant_node",
+    "ctc_controller_node": "ddmr_formation_ros.nodes.ctc_controller_node",
+    "formation_planner_node": "ddmr_formation_ros.nodes.formation_planner_node",
+    "bag_recorder_node": "ddmr_formation_ros.nodes.bag_recorder_node",
+    "bag_player_node": "ddmr_formation_ros.nodes.bag_player_node",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class NodeSpec:
+    """One node process: executable, namespace ('' for the root) and parameter overrides."""
+
+    executable: str
+    namespace: str = ""
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """Fully qualified node name, e.g. /robot2/plant_node."""
+        return f"{self.namespace}/{self.executable}"
+
+    def command(self, params_file: Path | None) -> list[str]:
+        """argv to start it: ``python -m <module> --ros-args [-r __ns:=..] [--params-file] -p``."""
+        argv = [sys.executable, "-m", NODE_MODULES[self.executable], "--ros-args"]
+        if self.namespace:
+            argv += ["-r", f"__ns:={self.namespace}"]
+        if params_file is not None:
+            argv += ["--params-file", str(params_file)]
+        for name, value in self.params.items():
+            argv += ["-p", f"{name}:={param_text(value)}"]
+        return argv
+
+
+def param_text(value: Any) -> str:
+    """A parameter value as ``-p name:=value`` expects it (YAML scalars and flow lists)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(param_text(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def graph_nodes(
+    settings: Settings,
+    overrides: Mapping[str, Any],
+    bag: Path | None,
+    only: Sequence[str] = (),
+) -> list[NodeSpec]:
+    """The node processes of the graph, recorder first, plants last.
+
+    ``only`` selects a subset for running the graph across hosts: robot names (their plant and
+    controller), ``planner`` and ``recorder``; empty means everything.
+    """
+    want = set(only)
+    params = dict(overrides)
+    params["graph.record"] = bag is not None
+    out: list[NodeSpec] = []
+    if bag is not None and (not want or "recorder" in want):
+        rec = {"bag.path": str(bag), "scenario.time_mode": settings.scenario.time_mode}
+        out.append(NodeSpec("bag_recorder_node", "", rec))
+    if not want or "planner" in want:
+        out.append(NodeSpec("formation_planner_node", "", params))
+    for robot in settings.robots:
+        if not want or robot in want:
+            out.append(NodeSpec("ctc_controller_node", f"/{robot}", params))
+    for robot in settings.robots:
+        if not want or robot in want:
+            out.append(NodeSpec("plant_node", f"/{robot}", params))
+    return out

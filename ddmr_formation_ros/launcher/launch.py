@@ -1,0 +1,135 @@
+"""``ddmr-formation launch``: run a scenario through the full ROS graph and record it.
+
+Order of events: validate the settings (bad input stops here, nothing started); pick the DDS
+environment (localhost discovery and a free domain id unless the user set them); start the
+recorder, the planner, the controllers and the plants; wait until the planner, controllers and
+plants have all ended; stop the recorder (it closes the bag); print the metrics from the bag.
+If a node fails, the launcher names it and its last error line, stops the rest, keeps the bag
+readable and exits 1. Ctrl-C stops everything the same way and exits 130.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..progress import Progress
+from ..settings import Settings
+from .graph import graph_nodes
+from .supervisor import Child, Supervisor
+
+EXIT_OK, EXIT_NODE_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+PROGRESS_PREFIX = "progress t="
+
+
+@dataclass
+class LaunchResult:
+    """How a launch ended: exit code, the bag (if any) and a one-line reason when it failed."""
+
+    code: int
+    bag: Path | None
+    reason: str = ""
+
+
+@contextlib.contextmanager
+def ros_environment() -> Iterator[dict[str, str]]:
+    """The children's environment: localhost discovery and a domain id of our own by default."""
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    prefixes = env.get("AMENT_PREFIX_PATH", "")
+    if sys.prefix not in prefixes.split(os.pathsep):
+        env["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (sys.prefix, prefixes) if p)
+    env["PYTHONUNBUFFERED"] = "1"
+    if "ROS_DOMAIN_ID" in env:
+        yield env
+        return
+    try:
+        import domain_coordinator
+    except ImportError:
+        env["ROS_DOMAIN_ID"] = str(os.getpid() % 100 + 1)
+        yield env
+        return
+    with domain_coordinator.domain_id() as domain:
+        env["ROS_DOMAIN_ID"] = str(domain)
+        yield env
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def launch(
+    settings: Settings,
+    params_file: Path,
+    overrides: Mapping[str, Any],
+    bag: Path | None,
+    only: Sequence[str] = (),
+    show_progress: bool = True,
+    log_dir: Path | None = None,
+) -> LaunchResult:
+    """Run the graph to the end of the scenario; returns how it ended (never leaves a process)."""
+    if log_dir is None:
+        log_dir = (bag.parent / f"{bag.name}_logs") if bag is not None else Path("runs") / "logs"
+    progress = Progress(f"launch {settings.scenario.name}", settings.scenario.duration,
+                        enabled=show_progress)
+
+    def on_line(child: Child, line: str) -> None:
+        if child.spec.executable == "formation_planner_node" and line.startswith(PROGRESS_PREFIX):
+            with contextlib.suppress(ValueError):
+                progress.update(float(line[len(PROGRESS_PREFIX):]))
+
+    def interrupt(signum, frame) -> None:  # noqa: ARG001
+        raise _Interrupted
+
+    previous = signal.signal(signal.SIGINT, interrupt)
+    previous_term = signal.signal(signal.SIGTERM, interrupt)
+    with ros_environment() as env:
+        sup = Supervisor(log_dir, env, on_line)
+        try:
+            specs = graph_nodes(settings, overrides, bag, only)
+            for spec in specs:
+                sup.start(spec, params_file)
+            workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
+            recorders = [c for c in sup.children if c.spec.executable == "bag_recorder_node"]
+            failed = None
+            while True:
+                for c in sup.children:
+                    if c.returncode not in (None, 0):
+                        failed = c
+                        break
+                if failed is not None or all(c.returncode == 0 for c in workers):
+                    break
+                time.sleep(0.05)
+            progress.done()
+            if failed is not None:
+                reason = f"node {failed.spec.label} {failed.describe_exit()}: {failed.last_error()}"
+                print(f"launch: {reason}", file=sys.stderr, flush=True)
+                print("launch: stopping the other nodes", file=sys.stderr, flush=True)
+                sup.stop([c for c in workers if c is not failed])
+                sup.stop(recorders, grace=10.0)
+                return LaunchResult(EXIT_NODE_FAILED, bag, reason)
+            sup.stop(recorders, grace=30.0)
+            bad = [c for c in recorders if c.returncode != 0]
+            if bad:
+                reason = f"node {bad[0].spec.label} {bad[0].describe_exit()}: {bad[0].last_error()}"
+                print(f"launch: {reason}", file=sys.stderr, flush=True)
+                return LaunchResult(EXIT_NODE_FAILED, bag, reason)
+            return LaunchResult(EXIT_OK, bag)
+        except _Interrupted:
+            progress.done()
+            print("launch: interrupted, stopping the graph", file=sys.stderr, flush=True)
+            workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
+            sup.stop(workers)
+            sup.stop([c for c in sup.children if c not in workers], grace=10.0)
+            return LaunchResult(EXIT_INTERRUPTED, bag, "interrupted")
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            signal.signal(signal.SIGTERM, previous_term)
+            sup.stop_all()

@@ -1,0 +1,165 @@
+"""bag_recorder_node: records every topic of the graph to a rosbag2 MCAP bag.
+
+Like ``ros2 bag record -a -s mcap``: it subscribes to every topic as it appears (raw, so the
+serialized bytes go to the bag unchanged), keeps the QoS each topic's publishers offer, and
+closes the bag completely on SIGINT or SIGTERM after taking the messages already delivered.
+
+Log time: in lockstep, the recorder's clock is the sim time of the step a message belongs to,
+read from its header stamp (every topic of the graph is stamped t_k); a message without a stamp
+gets the latest /clock. In real time, log time is the time of receipt. /rosout and
+/parameter_events are left out by default (parameter ``bag.exclude``): they carry wall-clock
+logs that would make two identical runs differ.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import signal
+import struct
+import sys
+import time
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from .. import protocol as proto
+from ..bag.errors import BagError
+from ..bag.writer import BagWriter, qos_yaml
+
+_TIME = struct.Struct("<iI")
+# Offset of the first builtin_interfaces/Time in the CDR payload, after the 4-byte encapsulation
+# header: types that begin with a Header (or a Time) have it at 4; MarkerArray's first marker
+# after the 4-byte sequence length.
+_STAMP_OFFSET = {
+    "nav_msgs/msg/Odometry": 4,
+    "sensor_msgs/msg/JointState": 4,
+    "sensor_msgs/msg/TimeReference": 4,
+    "trajectory_msgs/msg/MultiDOFJointTrajectory": 4,
+    "rosgraph_msgs/msg/Clock": 4,
+    "geometry_msgs/msg/PoseStamped": 4,
+    "visualization_msgs/msg/MarkerArray": 8,
+}
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of 'pkg/msg/Name'."""
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class BagRecorderNode(Node):
+    """Subscribes to every topic it discovers and writes what arrives into one bag."""
+
+    def __init__(self) -> None:
+        super().__init__("bag_recorder_node")
+        path = self._param("bag.path", "", "Bag directory to create (must not hold a bag)")
+        exclude = self._param(
+            "bag.exclude", "^/(rosout|parameter_events)$", "Regex of topics not to record"
+        )
+        mode = self._param("scenario.time_mode", "lockstep", "lockstep: log time = sim time")
+        if not path:
+            raise BagError("parameter 'bag.path' is required (the bag directory to create)")
+        try:
+            self.exclude = re.compile(exclude)
+        except re.error as exc:
+            raise BagError(f"parameter 'bag.exclude': not a regular expression: {exc}") from None
+        self.lockstep = mode == "lockstep"
+        self.bag = BagWriter(path)
+        self.subs: dict[str, object] = {}
+        self.clock_ns = 0
+        self.received = 0
+        self.last_receipt = time.monotonic()
+        self.discover()
+        self.create_timer(0.1, self.discover)
+
+    def _param(self, name: str, default: str, description: str) -> str:
+        descriptor = ParameterDescriptor(description=description)
+        return str(self.declare_parameter(name, default, descriptor).value)
+
+    def discover(self) -> None:
+        """Subscribe to every new topic that has a publisher."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subs or self.exclude.search(topic) or len(types) != 1:
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            profiles = [i.qos_profile for i in infos]
+            reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+            latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+            qos = QoSProfile(
+                depth=proto.RECORDER_DEPTH,
+                reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+            )
+            msgtype = types[0]
+            handle = self.bag.add_topic(topic, msgtype, qos_yaml(*profiles))
+            offset = _STAMP_OFFSET.get(msgtype)
+            is_clock = topic == proto.CLOCK_TOPIC
+            self.subs[topic] = self.create_subscription(
+                message_class(msgtype), topic,
+                lambda data, h=handle, o=offset, c=is_clock: self.on_message(h, o, c, data),
+                qos, raw=True,
+            )
+
+    def on_message(self, handle: int, offset: int | None, is_clock: bool, data: bytes) -> None:
+        stamp = None
+        if self.lockstep and offset is not None and len(data) >= offset + 8:
+            sec, nsec = _TIME.unpack_from(data, offset)
+            stamp = sec * 1_000_000_000 + nsec
+            if is_clock:
+                self.clock_ns = stamp
+        if stamp is None:
+            stamp = self.clock_ns if self.lockstep else self.get_clock().now().nanoseconds
+        self.bag.write(handle, stamp, data)
+        self.received += 1
+        self.last_receipt = time.monotonic()
+
+    def close(self) -> None:
+        """Close the bag (metadata.yaml written; the MCAP file complete)."""
+        self.bag.close()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``bag_recorder_node``: record until SIGINT/SIGTERM, then close the bag."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"requested": False}
+
+    def request_stop(signum, frame) -> None:  # noqa: ARG001 - signal handler signature
+        stop["requested"] = True
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    try:
+        node = BagRecorderNode()
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        rclpy.shutdown()
+        sys.exit(EXIT_BAD_INPUT)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop["requested"]:
+            executor.spin_once(timeout_sec=0.1)
+        # Drain what DDS has already delivered: stop once nothing came for 0.3 s.
+        node.last_receipt = time.monotonic()
+        while time.monotonic() - node.last_receipt < 0.3:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        node.close()
+        print(f"recorded {node.received} messages on {len(node.subs)} topics to {node.bag.path}",
+              flush=True)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown()
+    sys.exit(EXIT_OK)
+
+
+if __name__ == "__main__":
+    main()

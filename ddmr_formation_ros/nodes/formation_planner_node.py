@@ -1,0 +1,106 @@
+"""formation_planner_node: moves the virtual structure and publishes every robot's reference.
+
+Lockstep: once it holds ground_truth stamped t_k from every robot, it publishes /clock = t_k,
+every robot's reference for t_k and the /formation/ topics, then advances the structure.
+It is the graph's time keeper: /clock carries the sim time.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import TimeReference
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from .. import conversions as conv
+from .. import protocol as proto
+from .base import FormationNode, run_node
+
+
+class FormationPlannerNode(FormationNode):
+    """The virtual structure behind one subscription per robot and the reference publishers."""
+
+    def __init__(self) -> None:
+        super().__init__("formation_planner_node")
+        s = self.settings
+        self.robots = s.robots
+        self.structure = s.virtual_structure()
+        self.clock = proto.StepClock.from_periods(s.scenario.control_period, s.scenario.marker_period)
+        self.steps = s.scenario.steps
+        qos = proto.offered_qos("")
+        self.ref_pubs = {
+            r: self.create_publisher(
+                MultiDOFJointTrajectory, proto.robot_topic(r, proto.REFERENCE), qos
+            )
+            for r in self.robots
+        }
+        types = {proto.CLOCK_TOPIC: Clock, proto.FORMATION_STATE: Odometry,
+                 proto.FORMATION_PROGRESS: TimeReference, proto.FORMATION_MARKERS: MarkerArray}
+        self.graph_pubs = {t: self.create_publisher(cls, t, qos) for t, cls in types.items()}
+        self.pubs = {**{proto.robot_topic(r, proto.REFERENCE): p for r, p in self.ref_pubs.items()},
+                     **self.graph_pubs}
+        for p in self.ref_pubs.values():
+            self.gate_on(p, consumers=1)  # the robot's controller
+        for p in self.graph_pubs.values():
+            self.gate_on(p, consumers=0)  # only the recorder, when there is one
+        self.truth: dict[int, dict[str, tuple[float, float]]] = {}
+        self.k = 0
+        for r in self.robots:
+            self.create_subscription(
+                Odometry, proto.robot_topic(r, proto.GROUND_TRUTH),
+                lambda msg, r=r: self.on_ground_truth(r, msg), qos,
+            )
+        self.waiting(self.describe_missing)
+
+    def describe_missing(self) -> str:
+        have = self.truth.get(self.clock.stamp(self.k), {})
+        missing = [proto.robot_topic(r, proto.GROUND_TRUTH) for r in self.robots if r not in have]
+        return f"{', '.join(missing)} stamped {self.clock.stamp(self.k) * 1e-9:.3f} s"
+
+    def on_ground_truth(self, robot: str, msg: Odometry) -> None:
+        try:
+            pose = conv.pose_from_odometry(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"ignored /{robot}/{proto.GROUND_TRUTH}: {exc}")
+            return
+        stamp = conv.stamp_ns(msg.header.stamp)
+        expected = self.clock.stamp(self.k)
+        if self.lockstep and stamp != expected:
+            self.get_logger().warning(
+                f"ignored /{robot}/{proto.GROUND_TRUTH} stamped {stamp * 1e-9:.3f} s, "
+                f"expected {expected * 1e-9:.3f} s"
+            )
+            return
+        have = self.truth.setdefault(stamp, {})
+        have[robot] = (pose.x, pose.y)
+        if len(have) == len(self.robots):
+            del self.truth[stamp]
+            actual = [have[r] for r in self.robots]
+            self.when_open(lambda: self.publish_step(stamp, actual))
+
+    def publish_step(self, stamp: int, actual: list[tuple[float, float]]) -> None:
+        state, refs = self.structure.step(actual)
+        for topic, msg in proto.planner_messages(
+            stamp, self.robots, state, refs, actual, self.clock.markers_due(self.k)
+        ):
+            self.pubs[topic].publish(msg)
+        if self.k % 100 == 0 or self.k >= self.steps:
+            print(f"progress t={stamp * 1e-9:.3f}", flush=True)
+        if self.k >= self.steps:
+            self.waiting(None)
+            self.finish(list(self.pubs.values()))
+            return
+        self.k += 1
+        self.waiting(self.describe_missing)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``formation_planner_node``."""
+    sys.exit(run_node(FormationPlannerNode, args))
+
+
+if __name__ == "__main__":
+    main()

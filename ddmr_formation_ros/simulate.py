@@ -1,0 +1,68 @@
+"""The offline simulation: the lockstep graph's steps in one process, written to a bag.
+
+Runs the scenario with the core's TeamStepper and writes every message the graph would publish
+(same topics, types, stamps and payloads, built by ``protocol``) into a rosbag2 MCAP bag with
+log time = sim time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rclpy.serialization import serialize_message
+
+from . import protocol
+from .bag.writer import BagWriter, qos_yaml
+from .progress import Progress
+from .settings import Settings
+
+
+def simulate(settings: Settings, out: str | Path, show_progress: bool = True) -> Path:
+    """Run the scenario to its end and write the bag at ``out`` (a new directory).
+
+    On KeyboardInterrupt the bag written so far is closed (readable) and the interrupt re-raised.
+    Returns the bag directory.
+    """
+    robots = settings.robots
+    clock = protocol.StepClock.from_periods(
+        settings.scenario.control_period, settings.scenario.marker_period
+    )
+    stepper = settings.stepper()
+    progress = Progress(
+        f"simulate {settings.scenario.name}", settings.scenario.duration, enabled=show_progress
+    )
+    with BagWriter(out) as bag:
+        handles = {
+            topic: bag.add_topic(topic, msgtype, qos_yaml(protocol.offered_qos(topic)))
+            for topic, msgtype in protocol.all_topics(robots)
+        }
+        write = bag.write
+        per_robot = [
+            {name: handles[protocol.robot_topic(r, name)] for name in protocol.ROBOT_TOPICS}
+            for r in robots
+        ]
+        try:
+            for step in stepper:
+                stamp = clock.stamp(step.k)
+                for robot, hs, sample in zip(robots, per_robot, step.robots, strict=True):
+                    for name, msg in protocol.plant_messages(stamp, robot, sample):
+                        write(hs[name], stamp, serialize_message(msg))
+                actual = [(s.ground_truth.x, s.ground_truth.y) for s in step.robots]
+                for topic, msg in protocol.planner_messages(
+                    stamp,
+                    robots,
+                    step.structure,
+                    step.references,
+                    actual,
+                    clock.markers_due(step.k),
+                ):
+                    write(handles[topic], stamp, serialize_message(msg))
+                for hs, cmd in zip(per_robot, step.commands, strict=True):
+                    name, msg = protocol.controller_message(stamp, cmd)
+                    write(hs[name], stamp, serialize_message(msg))
+                if step.k % 100 == 0:
+                    progress.update(step.t)
+            progress.update(settings.scenario.duration)
+        finally:
+            progress.done()
+    return Path(out)

@@ -1,0 +1,114 @@
+"""Packaging: package.xml is sound, and colcon installs what `ros2 run` needs."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = "ddmr_formation_ros"
+EXECUTABLES = [
+    "ddmr-formation",
+    "plant_node",
+    "ctc_controller_node",
+    "formation_planner_node",
+    "bag_recorder_node",
+    "bag_player_node",
+]
+EXEC_DEPENDS = {
+    "rclpy",
+    "std_msgs",
+    "geometry_msgs",
+    "nav_msgs",
+    "sensor_msgs",
+    "trajectory_msgs",
+    "visualization_msgs",
+    "rosgraph_msgs",
+    "builtin_interfaces",
+    "rcl_interfaces",
+    "python3-numpy",
+    "python3-scipy",
+    "python3-matplotlib",
+    "python3-yaml",
+}
+
+
+def test_package_xml_is_format3_ament_python_with_exec_deps() -> None:
+    root = ET.parse(REPO / "package.xml").getroot()
+    assert root.tag == "package"
+    assert root.get("format") == "3"
+    assert root.findtext("name") == PACKAGE
+    assert root.findtext("version") == "0.1.0"
+    assert root.findtext("license") == "Apache-2.0"
+    assert root.findtext("export/build_type") == "ament_python"
+    exec_deps = {e.text for e in root.findall("exec_depend")}
+    assert exec_deps >= EXEC_DEPENDS, sorted(EXEC_DEPENDS - exec_deps)
+    assert "python3-pytest" in {e.text for e in root.findall("test_depend")}
+
+
+def test_ament_resource_marker_exists() -> None:
+    assert (REPO / "resource" / PACKAGE).is_file()
+
+
+def _colcon() -> str | None:
+    candidate = Path(sys.prefix) / "bin" / "colcon"
+    if candidate.exists():
+        return str(candidate)
+    return shutil.which("colcon")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_colcon_build_installs_executables_and_config(tmp_path: Path) -> None:
+    colcon = _colcon()
+    if colcon is None:
+        pytest.skip("colcon is not installed")
+    env = dict(os.environ)
+    env.pop("COLCON_PREFIX_PATH", None)
+    # --paths names the package exactly: no crawl through .venv/, build/, runs/ ...
+    proc = subprocess.run(
+        [
+            colcon,
+            "--log-base",
+            str(tmp_path / "log"),
+            "build",
+            "--paths",
+            str(REPO),
+            "--build-base",
+            str(tmp_path / "build"),
+            "--install-base",
+            str(tmp_path / "install"),
+            "--event-handlers",
+            "console_direct-",
+        ],
+        cwd=tmp_path,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=230,
+    )
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+
+    prefix = tmp_path / "install" / PACKAGE
+    lib = prefix / "lib" / PACKAGE
+    for exe in EXECUTABLES:
+        path = lib / exe
+        assert path.is_file(), f"{path} missing; lib holds {sorted(os.listdir(lib))}"
+        assert os.access(path, os.X_OK), f"{path} is not executable"
+
+    share = prefix / "share"
+    assert (share / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
+    assert (share / PACKAGE / "package.xml").is_file()
+
+    wanted = sorted(p.name for p in (REPO / "config").glob("*.yaml"))
+    if not wanted:
+        pytest.skip("config/ holds no yaml file yet; executables checked")
+    installed = sorted(p.name for p in (share / PACKAGE / "config").glob("*.yaml"))
+    assert installed == wanted
