@@ -18,17 +18,20 @@ Conventions:
 from __future__ import annotations
 
 import math
-from array import array
+import struct
 from collections.abc import Sequence
+from typing import Any
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Transform, Twist
+from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ddmr_formation_ros import wire
 from ddmr_formation_ros.core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
 
 WORLD_FRAME = "world"
@@ -40,6 +43,7 @@ FORMATION_FRAME = "formation"
 _NS_PER_S = 1_000_000_000
 _WHEEL_NAMES = list(WHEEL_JOINTS)
 _isfinite = math.isfinite
+_U32 = struct.Struct("<I")
 
 __all__ = [
     "FORMATION_FRAME",
@@ -53,6 +57,7 @@ __all__ = [
     "odometry",
     "pose_from_odometry",
     "reference",
+    "serialize",
     "slot_from_reference",
     "stamp_ns",
     "time_msg",
@@ -61,6 +66,49 @@ __all__ = [
     "wheels_from_joint_state",
     "yaw_from_quaternion",
 ]
+
+
+# ---------------------------------------------------------------------------- serialization
+
+
+def serialize(msg: Any) -> bytes:
+    """Serialize a message to CDR exactly as a publisher puts it on the wire.
+
+    ``rclpy.serialization.serialize_message`` returns rmw's *estimated* size: for a JointState
+    with empty float64 sequences (every ``wheel_torque_cmd``) it appends up to 4 uninitialized
+    bytes per empty sequence. Strict CDR readers (rosbags) reject such trailing bytes, so a
+    JointState is trimmed to its data; the other types of the contract come out exact already.
+    (Alignment padding inside the data is left as rmw writes it: not necessarily zero.)
+    """
+    data = serialize_message(msg)
+    if type(msg) is JointState and data[:2] == b"\x00\x01":
+        return data[: _joint_state_cdr_size(data)]
+    return data
+
+
+def _joint_state_cdr_size(data: bytes) -> int:
+    """Return the length of the little-endian CDR of a JointState without trailing bytes.
+
+    XCDR1 rules: offsets count from after the 4-byte encapsulation header, primitives align to
+    their size, a sequence is a uint32 count followed by its aligned elements.
+    """
+    u32 = _U32.unpack_from
+    o = 8  # header.stamp: int32 sec, uint32 nanosec
+    o += 4 + u32(data, 4 + o)[0]  # header.frame_id: uint32 length incl. NUL, bytes
+    o = (o + 3) & ~3
+    (count,) = u32(data, 4 + o)
+    o += 4
+    for _ in range(count):  # name: strings
+        o = (o + 3) & ~3
+        o += 4 + u32(data, 4 + o)[0]
+    for _ in range(3):  # position, velocity, effort: float64[]
+        o = (o + 3) & ~3
+        (count,) = u32(data, 4 + o)
+        o += 4
+        if count:
+            o = (o + 7) & ~7
+            o += 8 * count
+    return 4 + o
 
 
 # --------------------------------------------------------------------------------------- time
@@ -96,25 +144,9 @@ def odometry(stamp_ns: int, robot: str, pose: Pose2D) -> Odometry:
 
     Pose of the axle midpoint in frame ``world`` (z = 0, orientation = yaw about z); twist in
     the child frame ``<robot>/base_link``: ``linear.x`` = v (m/s), ``angular.z`` = omega (rad/s).
-    Covariances stay zero.
+    Covariances stay zero. (The field mapping lives in :mod:`ddmr_formation_ros.wire`.)
     """
-    msg = Odometry()
-    header = msg.header
-    _set_stamp(header.stamp, stamp_ns)
-    header.frame_id = WORLD_FRAME
-    msg.child_frame_id = base_link(robot)
-    p = msg.pose.pose
-    position = p.position
-    position.x = pose.x
-    position.y = pose.y
-    half = 0.5 * pose.yaw
-    q = p.orientation
-    q.z = math.sin(half)
-    q.w = math.cos(half)
-    twist = msg.twist.twist
-    twist.linear.x = pose.v
-    twist.angular.z = pose.omega
-    return msg
+    return deserialize_message(wire.encode_odometry(stamp_ns, base_link(robot), pose), Odometry)
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
@@ -165,13 +197,7 @@ def joint_state(stamp_ns: int, wheels: WheelState) -> JointState:
     position = wheel angles (rad), velocity = wheel speeds (rad/s), effort = applied torques
     (N m). The header frame is empty, as for any JointState.
     """
-    msg = JointState()
-    _set_stamp(msg.header.stamp, stamp_ns)
-    msg.name = _WHEEL_NAMES.copy()
-    msg.position = array("d", (wheels.angle_r, wheels.angle_l))
-    msg.velocity = array("d", (wheels.speed_r, wheels.speed_l))
-    msg.effort = array("d", (wheels.effort_r, wheels.effort_l))
-    return msg
+    return deserialize_message(wire.encode_joint_state(stamp_ns, wheels), JointState)
 
 
 def _wheel_order(what: str, names: Sequence[str]) -> tuple[int, int]:
@@ -217,11 +243,7 @@ def torque_command(stamp_ns: int, tau_r: float, tau_l: float) -> JointState:
 
     Joint names WHEEL_JOINTS; position and velocity stay empty.
     """
-    msg = JointState()
-    _set_stamp(msg.header.stamp, stamp_ns)
-    msg.name = _WHEEL_NAMES.copy()
-    msg.effort = array("d", (tau_r, tau_l))
-    return msg
+    return deserialize_message(wire.encode_torque_command(stamp_ns, tau_r, tau_l), JointState)
 
 
 def torques_from_command(msg: JointState) -> tuple[float, float]:
@@ -247,37 +269,8 @@ def reference(stamp_ns: int, robot: str, ref: SlotReference) -> MultiDOFJointTra
     angular.z = omega (rad/s); accelerations[0] = (ax, ay, 0) m/s^2 and angular.z = alpha
     (rad/s^2).
     """
-    msg = MultiDOFJointTrajectory()
-    header = msg.header
-    _set_stamp(header.stamp, stamp_ns)
-    header.frame_id = WORLD_FRAME
-    msg.joint_names = [base_link(robot)]
-
-    transform = Transform()
-    translation = transform.translation
-    translation.x = ref.x
-    translation.y = ref.y
-    half = 0.5 * ref.theta
-    rotation = transform.rotation
-    rotation.z = math.sin(half)
-    rotation.w = math.cos(half)
-
-    velocity = Twist()
-    velocity.linear.x = ref.vx
-    velocity.linear.y = ref.vy
-    velocity.angular.z = ref.omega
-
-    acceleration = Twist()
-    acceleration.linear.x = ref.ax
-    acceleration.linear.y = ref.ay
-    acceleration.angular.z = ref.alpha
-
-    point = MultiDOFJointTrajectoryPoint()
-    point.transforms = [transform]
-    point.velocities = [velocity]
-    point.accelerations = [acceleration]
-    msg.points = [point]
-    return msg
+    data = wire.encode_reference(stamp_ns, base_link(robot), ref)
+    return deserialize_message(data, MultiDOFJointTrajectory)
 
 
 def slot_from_reference(msg: MultiDOFJointTrajectory, robot: str | None = None) -> SlotReference:
@@ -348,9 +341,7 @@ def slot_from_reference(msg: MultiDOFJointTrajectory, robot: str | None = None) 
 
 def clock(stamp_ns: int) -> Clock:
     """Build ``/clock`` at ``stamp_ns`` (int ns)."""
-    msg = Clock()
-    _set_stamp(msg.clock, stamp_ns)
-    return msg
+    return deserialize_message(wire.encode_clock(stamp_ns), Clock)
 
 
 def formation_state(
@@ -359,40 +350,21 @@ def formation_state(
     """Build the virtual structure's state at ``stamp_ns`` (int ns).
 
     Frame ``world``, child ``formation``: pose (x, y) m and heading psi (rad); twist in the
-    structure's own frame, i.e. the world velocity (vx, vy) m/s rotated by -psi (so
-    ``linear.x`` is the speed when the structure moves along its heading) and
+    structure's own frame, which points along its velocity: ``linear.x`` = speed (m/s),
     ``angular.z`` = psi_dot (rad/s).
     """
-    msg = Odometry()
-    header = msg.header
-    _set_stamp(header.stamp, stamp_ns)
-    header.frame_id = WORLD_FRAME
-    msg.child_frame_id = FORMATION_FRAME
-    p = msg.pose.pose
-    p.position.x = x
-    p.position.y = y
-    half = 0.5 * psi
-    p.orientation.z = math.sin(half)
-    p.orientation.w = math.cos(half)
-    c, s = math.cos(psi), math.sin(psi)
-    twist = msg.twist.twist
-    twist.linear.x = c * vx + s * vy
-    twist.linear.y = -s * vx + c * vy
-    twist.angular.z = psi_dot
-    return msg
+    pose = Pose2D(x, y, psi, math.hypot(vx, vy), psi_dot)
+    return deserialize_message(wire.encode_odometry(stamp_ns, FORMATION_FRAME, pose), Odometry)
 
 
 def formation_progress(stamp_ns: int, s: float) -> TimeReference:
     """Build the structure's own time s (s) at sim time ``stamp_ns`` as ``TimeReference``.
 
-    header.stamp = t_k, time_ref = s (exact to the nanosecond), source ``virtual_structure``.
+    header.stamp = t_k, time_ref = s (to the nanosecond), source ``virtual_structure``.
     Without formation feedback s = t; with it s falls behind t while the formation waits.
     """
-    msg = TimeReference()
-    _set_stamp(msg.header.stamp, stamp_ns)
-    _set_stamp(msg.time_ref, round(s * _NS_PER_S))
-    msg.source = "virtual_structure"
-    return msg
+    data = wire.encode_time_reference(stamp_ns, round(s * _NS_PER_S), "virtual_structure")
+    return deserialize_message(data, TimeReference)
 
 
 def _line_strip(

@@ -6,16 +6,18 @@ same topics, types, stamps and payloads as the lockstep graph (shared/INTERFACES
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from . import conversions as conv
+from . import wire
 from .core.control import ControlOutput
 from .core.formation import StructureState
 from .core.stepper import RobotSample
-from .core.types import SlotReference
+from .core.types import Pose2D, SlotReference
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -85,12 +87,13 @@ class StepClock:
         return k % self.marker_every == 0
 
 
-def plant_messages(stamp: int, robot: str, sample: RobotSample) -> list[tuple[str, object]]:
-    """Rule 1: ground_truth, odom and joint_states of one robot for t_k (relative names)."""
+def plant_messages(stamp: int, robot: str, sample: RobotSample) -> list[tuple[str, bytes]]:
+    """Rule 1: serialized ground_truth, odom and joint_states of one robot for t_k."""
+    child = conv.base_link(robot)
     return [
-        (GROUND_TRUTH, conv.odometry(stamp, robot, sample.ground_truth)),
-        (ODOM, conv.odometry(stamp, robot, sample.odom)),
-        (JOINT_STATES, conv.joint_state(stamp, sample.wheels)),
+        (GROUND_TRUTH, wire.encode_odometry(stamp, child, sample.ground_truth)),
+        (ODOM, wire.encode_odometry(stamp, child, sample.odom)),
+        (JOINT_STATES, wire.encode_joint_state(stamp, sample.wheels)),
     ]
 
 
@@ -101,38 +104,44 @@ def planner_messages(
     refs: Sequence[SlotReference],
     actual: Sequence[tuple[float, float]],
     markers: bool,
-) -> list[tuple[str, object]]:
-    """Rule 2: /clock, every robot's reference and the /formation/ topics for t_k."""
-    out: list[tuple[str, object]] = [(CLOCK_TOPIC, conv.clock(stamp))]
+) -> list[tuple[str, bytes]]:
+    """Rule 2: serialized /clock, every robot's reference and the /formation/ topics for t_k."""
+    out = [(CLOCK_TOPIC, wire.encode_clock(stamp))]
     out += [
-        (robot_topic(r, REFERENCE), conv.reference(stamp, r, ref)) for r, ref in zip(robots, refs)
+        (robot_topic(r, REFERENCE), wire.encode_reference(stamp, conv.base_link(r), ref))
+        for r, ref in zip(robots, refs, strict=True)
     ]
     st = structure
-    out.append(
-        (FORMATION_STATE, conv.formation_state(stamp, st.x, st.y, st.psi, st.vx, st.vy, st.psi_dot))
-    )
-    out.append((FORMATION_PROGRESS, conv.formation_progress(stamp, st.s)))
+    speed = math.hypot(st.vx, st.vy)
+    pose = Pose2D(st.x, st.y, st.psi, speed, st.psi_dot)
+    out.append((FORMATION_STATE, wire.encode_odometry(stamp, conv.FORMATION_FRAME, pose)))
+    s_ns = round(st.s * 1e9)
+    out.append((FORMATION_PROGRESS, wire.encode_time_reference(stamp, s_ns, "virtual_structure")))
     if markers:
-        out.append(
-            (FORMATION_MARKERS, conv.formation_markers(stamp, [(r.x, r.y) for r in refs], actual))
-        )
+        slots = [(r.x, r.y) for r in refs]
+        msg = conv.formation_markers(stamp, slots, actual)
+        out.append((FORMATION_MARKERS, conv.serialize(msg)))
     return out
 
 
-def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, object]:
-    """Rule 3: one robot's wheel_torque_cmd for t_k (relative name)."""
-    return TORQUE_CMD, conv.torque_command(stamp, cmd.tau_r, cmd.tau_l)
+def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, bytes]:
+    """Rule 3: one robot's serialized wheel_torque_cmd for t_k (relative name)."""
+    return TORQUE_CMD, wire.encode_torque_command(stamp, cmd.tau_r, cmd.tau_l)
 
 
 LOCKSTEP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=10,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-"""Every topic of the graph: reliable, volatile, keep last 10. In lockstep at most one message
-per topic is in flight (each step waits for the previous one), so depth 10 never drops and
-reliable delivery never loses a step; volatile because a late joiner must not get old steps."""
+"""Every topic of the graph: reliable, volatile, keep last 1000.
+
+Reliable, so no step is ever lost; volatile, so a late joiner never gets old steps. For the
+lockstep peers one message per topic is in flight at a time, but the recorder is never waited
+for: a publisher keeps its last 1000 samples so that the recorder can still get any it has
+not acknowledged yet (for example after its shared-memory queue overflowed in a burst). At
+depth 10 the recorder was measured to lose messages; at 1000 it loses none."""
 
 RECORDER_DEPTH = 1000
 """The recorder's subscription depth: lockstep never waits for the recorder, so its queue must

@@ -79,7 +79,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         60.0,
         "Lockstep: how long a node waits for its peers to be matched before step 0 (s)",
     ),
-    _P("graph.executor", STRING, "single_threaded", "rclpy executor: single_threaded or events"),
+    _P("graph.executor", STRING, "events",
+       "rclpy executor: events (EventsExecutor, about 3x faster here) or single_threaded"),
     _P(
         "graph.input_timeout",
         DOUBLE,
@@ -474,9 +475,10 @@ def _offsets(
             if len(arr) != len(robots):
                 raise ParameterError(
                     key,
-                    f"needs {len(robots)} values (one per robot in formation.robots), got {len(arr)}",
+                    f"needs {len(robots)} values (one per robot in formation.robots), "
+                    f"got {len(arr)}",
                 )
-        return tuple(zip(xs, ys))
+        return tuple(zip(xs, ys, strict=True))
     _choice(shape_key, shape, SHAPES[1:])
     return tuple(shape_offsets(shape, len(robots), _positive(size_key, v[size_key])))
 
@@ -543,7 +545,7 @@ def config_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         candidates.append(Path(get_package_share_directory("ddmr_formation_ros")) / "config")
-    except Exception:  # noqa: BLE001 - the index is optional: pip installs have no ROS env
+    except Exception:
         pass
     import sys
 

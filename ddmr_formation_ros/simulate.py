@@ -9,8 +9,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rclpy.serialization import serialize_message
-
 from . import protocol
 from .bag.writer import BagWriter, qos_yaml
 from .progress import Progress
@@ -46,7 +44,7 @@ def simulate(settings: Settings, out: str | Path, show_progress: bool = True) ->
                 stamp = clock.stamp(step.k)
                 for robot, hs, sample in zip(robots, per_robot, step.robots, strict=True):
                     for name, msg in protocol.plant_messages(stamp, robot, sample):
-                        write(hs[name], stamp, serialize_message(msg))
+                        write(hs[name], stamp, msg)
                 actual = [(s.ground_truth.x, s.ground_truth.y) for s in step.robots]
                 for topic, msg in protocol.planner_messages(
                     stamp,
@@ -56,10 +54,10 @@ def simulate(settings: Settings, out: str | Path, show_progress: bool = True) ->
                     actual,
                     clock.markers_due(step.k),
                 ):
-                    write(handles[topic], stamp, serialize_message(msg))
+                    write(handles[topic], stamp, msg)
                 for hs, cmd in zip(per_robot, step.commands, strict=True):
                     name, msg = protocol.controller_message(stamp, cmd)
-                    write(hs[name], stamp, serialize_message(msg))
+                    write(hs[name], stamp, msg)
                 if step.k % 100 == 0:
                     progress.update(step.t)
             progress.update(settings.scenario.duration)

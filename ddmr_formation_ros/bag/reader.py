@@ -25,6 +25,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2.storage_mcap import McapReader
+from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -104,6 +105,28 @@ def _typestore_from(connections: Iterable[Connection]) -> Typestore:
     return store
 
 
+def _tolerant_deserializer(store: Typestore) -> Any:
+    """Return deserialize(raw, msgtype) that, unlike rosbags, accepts trailing bytes.
+
+    Messages serialized with ``rclpy.serialization.serialize_message`` instead of
+    :func:`ddmr_formation_ros.conversions.serialize` may carry a few trailing bytes (rmw's
+    size estimate); rosbags rejects more than 3. Every other check stays.
+    """
+    strict = store.deserialize_cdr
+
+    def deserialize(raw: bytes | memoryview, msgtype: str) -> Any:
+        try:
+            return strict(raw, msgtype)
+        except SerdeError as err:
+            if "size mismatch" not in str(err):
+                raise
+            msgdef = store.get_msgdef(msgtype)
+            func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+            return func(raw[4:], 0, msgdef.cls, store)[0]
+
+    return deserialize
+
+
 class Bag:
     """An open bag: a rosbag2 directory or a single MCAP file. Use :func:`open_bag`.
 
@@ -171,7 +194,7 @@ class Bag:
         connections = [c for c in self._connections if wanted is None or c.topic in wanted]
         if not connections:
             return
-        deserialize = self._typestore.deserialize_cdr
+        deserialize = _tolerant_deserializer(self._typestore)
         try:
             if self._reader is not None:
                 source = self._reader.messages(connections=connections)
@@ -185,7 +208,7 @@ class Bag:
                     log_time,
                     deserialize(raw, connection.msgtype),
                 )
-        except (AnyReaderError, ReaderError, OSError, ValueError, TypesysError) as err:
+        except (AnyReaderError, ReaderError, SerdeError, OSError, ValueError, TypesysError) as err:
             first = (str(err).splitlines() or [type(err).__name__])[0]
             raise BagError(
                 f"{self.path}: cannot read messages ({first}); {_REINDEX_HINT}"

@@ -29,13 +29,28 @@ def _prepare_environment() -> None:
         os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (sys.prefix, prefixes) if p)
 
 
+def _overrides(args: argparse.Namespace) -> dict:
+    """Parameter overrides from --duration and -p NAME:=VALUE (values read as YAML)."""
+    import yaml
+
+    out: dict = {}
+    for item in args.param:
+        name, sep, text = item.partition(":=")
+        if not sep or not name:
+            raise CliError(f"-p {item!r}: expected NAME:=VALUE")
+        try:
+            out[name] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise CliError(f"-p {item!r}: the value is not a YAML scalar or list") from None
+    if getattr(args, "duration", None) is not None:
+        out["scenario.duration"] = args.duration
+    return out
+
+
 def _settings(args: argparse.Namespace):
     from ..settings import load_settings
 
-    overrides = {}
-    if getattr(args, "duration", None) is not None:
-        overrides["scenario.duration"] = args.duration
-    settings, _ = load_settings(args.scenario, args.config, overrides)
+    settings, _ = load_settings(args.scenario, args.config, _overrides(args))
     return settings
 
 
@@ -65,9 +80,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from ..launcher.launch import launch
     from ..settings import load_settings
 
-    overrides: dict = {}
-    if args.duration is not None:
-        overrides["scenario.duration"] = args.duration
+    overrides = _overrides(args)
     if args.realtime:
         overrides["scenario.time_mode"] = "realtime"
     settings, params_file = load_settings(args.scenario, args.config, overrides)
@@ -75,7 +88,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if bag is not None and bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
         raise CliError(f"{bag}: exists and is not empty; choose a new bag path")
     result = launch(settings, params_file.resolve(), overrides, bag, args.only or (),
-                    show_progress=not args.quiet)
+                    show_progress=not args.quiet, composed=args.composed)
     if result.code != 0:
         if bag is not None and bag.exists():
             print(f"bag (up to the failure): {bag}", file=sys.stderr)
@@ -109,6 +122,8 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--scenario", help="a shipped scenario: circle, circle_disturbed, eight, ...")
     g.add_argument("--config", help="a ROS 2 parameter file")
     p.add_argument("--duration", type=float, help="override scenario.duration (s)")
+    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="override one parameter, e.g. -p controller.kp:=400.0 (repeatable)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -130,6 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bag", help="bag directory to create (default runs/<scenario>-<time>)")
     p.add_argument("--no-bag", action="store_true", help="run without the recorder")
     p.add_argument("--realtime", action="store_true", help="pace on the wall clock")
+    p.add_argument("--composed", action="store_true",
+                   help="planner, controllers and plants in one process (several times faster)")
     p.add_argument("--only", action="append", metavar="PART",
                    help="start only this part (a robot name, planner or recorder); repeatable")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -144,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="circle")
     p.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
     p.add_argument("--runs", type=int, default=5, help="runs; the median is reported")
+    p.add_argument("--offline-only", action="store_true", help="skip the ROS graph runs")
     p.set_defaults(func=cmd_bench)
     return parser
 

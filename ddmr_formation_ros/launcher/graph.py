@@ -16,6 +16,7 @@ NODE_MODULES = {
     "formation_planner_node": "ddmr_formation_ros.nodes.formation_planner_node",
     "bag_recorder_node": "ddmr_formation_ros.nodes.bag_recorder_node",
     "bag_player_node": "ddmr_formation_ros.nodes.bag_player_node",
+    "formation_container": "ddmr_formation_ros.nodes.container",
 }
 
 
@@ -26,6 +27,7 @@ class NodeSpec:
     executable: str
     namespace: str = ""
     params: Mapping[str, Any] = field(default_factory=dict)
+    arguments: tuple[str, ...] = ()
 
     @property
     def label(self) -> str:
@@ -34,7 +36,7 @@ class NodeSpec:
 
     def command(self, params_file: Path | None) -> list[str]:
         """argv to start it: ``python -m <module> --ros-args [-r __ns:=..] [--params-file] -p``."""
-        argv = [sys.executable, "-m", NODE_MODULES[self.executable], "--ros-args"]
+        argv = [sys.executable, "-m", NODE_MODULES[self.executable], *self.arguments, "--ros-args"]
         if self.namespace:
             argv += ["-r", f"__ns:={self.namespace}"]
         if params_file is not None:
@@ -60,11 +62,14 @@ def graph_nodes(
     overrides: Mapping[str, Any],
     bag: Path | None,
     only: Sequence[str] = (),
+    composed: bool = False,
 ) -> list[NodeSpec]:
     """The node processes of the graph, recorder first, plants last.
 
     ``only`` selects a subset for running the graph across hosts: robot names (their plant and
-    controller), ``planner`` and ``recorder``; empty means everything.
+    controller), ``planner`` and ``recorder``; empty means everything. ``composed`` puts the
+    planner, controllers and plants into one ``formation_container`` process (the recorder
+    keeps its own, so it runs on the other core).
     """
     want = set(only)
     params = dict(overrides)
@@ -73,6 +78,11 @@ def graph_nodes(
     if bag is not None and (not want or "recorder" in want):
         rec = {"bag.path": str(bag), "scenario.time_mode": settings.scenario.time_mode}
         out.append(NodeSpec("bag_recorder_node", "", rec))
+    if composed:
+        parts = [p for p in ("planner", *settings.robots) if not want or p in want]
+        if parts:
+            out.append(NodeSpec("formation_container", "", params, tuple(parts)))
+        return out
     if not want or "planner" in want:
         out.append(NodeSpec("formation_planner_node", "", params))
     for robot in settings.robots:

@@ -36,6 +36,17 @@ class LaunchResult:
     code: int
     bag: Path | None
     reason: str = ""
+    first_progress: tuple[float, float] | None = None
+    last_progress: tuple[float, float] | None = None
+
+    @property
+    def real_time_factor(self) -> float | None:
+        """Sim seconds per wall second between the first and last progress report (steady
+        state: start-up and shutdown left out)."""
+        if self.first_progress is None or self.last_progress is None:
+            return None
+        (w0, t0), (w1, t1) = self.first_progress, self.last_progress
+        return (t1 - t0) / (w1 - w0) if w1 > w0 else None
 
 
 @contextlib.contextmanager
@@ -73,6 +84,7 @@ def launch(
     only: Sequence[str] = (),
     show_progress: bool = True,
     log_dir: Path | None = None,
+    composed: bool = False,
 ) -> LaunchResult:
     """Run the graph to the end of the scenario; returns how it ended (never leaves a process)."""
     if log_dir is None:
@@ -80,12 +92,20 @@ def launch(
     progress = Progress(f"launch {settings.scenario.name}", settings.scenario.duration,
                         enabled=show_progress)
 
-    def on_line(child: Child, line: str) -> None:
-        if child.spec.executable == "formation_planner_node" and line.startswith(PROGRESS_PREFIX):
-            with contextlib.suppress(ValueError):
-                progress.update(float(line[len(PROGRESS_PREFIX):]))
+    marks: list[tuple[float, float]] = []
 
-    def interrupt(signum, frame) -> None:  # noqa: ARG001
+    def on_line(child: Child, line: str) -> None:
+        if line.startswith(PROGRESS_PREFIX):
+            with contextlib.suppress(ValueError):
+                t = float(line[len(PROGRESS_PREFIX):])
+                marks.append((time.monotonic(), t))
+                progress.update(t)
+
+    def result(code: int, reason: str = "") -> LaunchResult:
+        return LaunchResult(code, bag, reason, marks[0] if marks else None,
+                            marks[-1] if marks else None)
+
+    def interrupt(signum, frame) -> None:
         raise _Interrupted
 
     previous = signal.signal(signal.SIGINT, interrupt)
@@ -93,7 +113,7 @@ def launch(
     with ros_environment() as env:
         sup = Supervisor(log_dir, env, on_line)
         try:
-            specs = graph_nodes(settings, overrides, bag, only)
+            specs = graph_nodes(settings, overrides, bag, only, composed)
             for spec in specs:
                 sup.start(spec, params_file)
             workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
@@ -114,21 +134,21 @@ def launch(
                 print("launch: stopping the other nodes", file=sys.stderr, flush=True)
                 sup.stop([c for c in workers if c is not failed])
                 sup.stop(recorders, grace=10.0)
-                return LaunchResult(EXIT_NODE_FAILED, bag, reason)
+                return result(EXIT_NODE_FAILED, reason)
             sup.stop(recorders, grace=30.0)
             bad = [c for c in recorders if c.returncode != 0]
             if bad:
                 reason = f"node {bad[0].spec.label} {bad[0].describe_exit()}: {bad[0].last_error()}"
                 print(f"launch: {reason}", file=sys.stderr, flush=True)
-                return LaunchResult(EXIT_NODE_FAILED, bag, reason)
-            return LaunchResult(EXIT_OK, bag)
+                return result(EXIT_NODE_FAILED, reason)
+            return result(EXIT_OK)
         except _Interrupted:
             progress.done()
             print("launch: interrupted, stopping the graph", file=sys.stderr, flush=True)
             workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
             sup.stop(workers)
             sup.stop([c for c in sup.children if c not in workers], grace=10.0)
-            return LaunchResult(EXIT_INTERRUPTED, bag, "interrupted")
+            return result(EXIT_INTERRUPTED, "interrupted")
         finally:
             signal.signal(signal.SIGINT, previous)
             signal.signal(signal.SIGTERM, previous_term)

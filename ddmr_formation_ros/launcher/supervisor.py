@@ -8,6 +8,7 @@ then stops the graph in order, recorder last) and gets SIGTERM if the launcher i
 from __future__ import annotations
 
 import collections
+import contextlib
 import ctypes
 import os
 import signal
@@ -24,10 +25,8 @@ _PR_SET_PDEATHSIG = 1
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
-    try:
+    with contextlib.suppress(OSError):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
 
 
 @dataclass
@@ -124,16 +123,12 @@ class Supervisor:
             if not alive:
                 break
             for c in alive:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     os.kill(c.process.pid, sig)
-                except ProcessLookupError:
-                    pass
             deadline = time.monotonic() + wait
             for c in alive:
-                try:
+                with contextlib.suppress(subprocess.TimeoutExpired):
                     c.process.wait(timeout=max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
         for c in children:
             if c.reader is not None:
                 c.reader.join(timeout=2.0)

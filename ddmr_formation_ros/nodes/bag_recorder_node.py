@@ -72,11 +72,11 @@ class BagRecorderNode(Node):
         self.lockstep = mode == "lockstep"
         self.bag = BagWriter(path)
         self.subs: dict[str, object] = {}
+        self._takers: list[tuple] = []
         self.clock_ns = 0
         self.received = 0
         self.last_receipt = time.monotonic()
         self.discover()
-        self.create_timer(0.1, self.discover)
 
     def _param(self, name: str, default: str, description: str) -> str:
         descriptor = ParameterDescriptor(description=description)
@@ -93,20 +93,35 @@ class BagRecorderNode(Node):
             profiles = [i.qos_profile for i in infos]
             reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
             latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+            rel, dur = ReliabilityPolicy, DurabilityPolicy
             qos = QoSProfile(
                 depth=proto.RECORDER_DEPTH,
-                reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+                reliability=rel.RELIABLE if reliable else rel.BEST_EFFORT,
+                durability=dur.TRANSIENT_LOCAL if latched else dur.VOLATILE,
             )
             msgtype = types[0]
             handle = self.bag.add_topic(topic, msgtype, qos_yaml(*profiles))
             offset = _STAMP_OFFSET.get(msgtype)
             is_clock = topic == proto.CLOCK_TOPIC
-            self.subs[topic] = self.create_subscription(
+            sub = self.create_subscription(
                 message_class(msgtype), topic,
                 lambda data, h=handle, o=offset, c=is_clock: self.on_message(h, o, c, data),
                 qos, raw=True,
             )
+            self.subs[topic] = sub
+            self._takers.append((sub.handle.take_message, sub.msg_type, handle, offset, is_clock))
+
+    def drain(self) -> int:
+        """Take every message waiting in every subscription (oldest first per topic)."""
+        n = 0
+        for take, msg_type, handle, offset, is_clock in self._takers:
+            while True:
+                got = take(msg_type, True)
+                if got is None:
+                    break
+                self.on_message(handle, offset, is_clock, got[0])
+                n += 1
+        return n
 
     def on_message(self, handle: int, offset: int | None, is_clock: bool, data: bytes) -> None:
         stamp = None
@@ -131,7 +146,7 @@ def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = {"requested": False}
 
-    def request_stop(signum, frame) -> None:  # noqa: ARG001 - signal handler signature
+    def request_stop(signum, frame) -> None:
         stop["requested"] = True
 
     signal.signal(signal.SIGINT, request_stop)
@@ -145,12 +160,23 @@ def main(args: list[str] | None = None) -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
+        # A polling loop, not an event per message: nothing waits for the recorder in lockstep,
+        # and taking every 2 ms whatever has arrived costs a fraction of waking up per message.
+        # The executor only serves the node's parameter services between polls.
+        next_discovery = 0.0
         while not stop["requested"]:
-            executor.spin_once(timeout_sec=0.1)
-        # Drain what DDS has already delivered: stop once nothing came for 0.3 s.
+            if node.drain() == 0:
+                time.sleep(0.002)
+            now = time.monotonic()
+            if now >= next_discovery:
+                node.discover()
+                executor.spin_once(timeout_sec=0.0)
+                next_discovery = now + 0.1
+        # Take what DDS has already delivered: stop once nothing came for 0.3 s.
         node.last_receipt = time.monotonic()
         while time.monotonic() - node.last_receipt < 0.3:
-            executor.spin_once(timeout_sec=0.05)
+            if node.drain() == 0:
+                time.sleep(0.01)
     finally:
         node.close()
         print(f"recorded {node.received} messages on {len(node.subs)} topics to {node.bag.path}",

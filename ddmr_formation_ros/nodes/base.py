@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import array
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -40,13 +42,14 @@ class FormationNode(Node):
         exit_code: None while running; set by ``finish`` or ``fail``.
     """
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
+    def __init__(self, name: str, **node_options: Any) -> None:
+        super().__init__(name, **node_options)
         self.settings = declare_settings(self)
         self.exit_code: int | None = None
         self._gate: list[tuple[Publisher, int]] = []
         self._gate_open = False
         self._pending: Callable[[], None] | None = None
+        self._flush: list[Publisher] = []
         self._retry = None
         self._gate_started = time.monotonic()
         self._waiting_since = time.monotonic()
@@ -136,11 +139,25 @@ class FormationNode(Node):
 
     # -- ending ---------------------------------------------------------------------------
     def finish(self, publishers: Sequence[Publisher] = ()) -> None:
-        """The run is over: wait until the last messages are acknowledged, then exit 0."""
-        for p in publishers:
-            p.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+        """The run is over: exit 0 once ``publishers`` have their last messages acknowledged.
+
+        The wait happens after the executor stops (``run_nodes``), so that nodes sharing a
+        process keep running meanwhile.
+        """
         self.get_logger().info("run complete")
+        self._flush = list(publishers)
         self.exit_code = EXIT_OK
+
+    def wait_acknowledged(self) -> None:
+        """Wait until the recorder (and any subscriber) acknowledged the last messages.
+
+        The lockstep already proves that the peers got every step; this covers the recorder,
+        which may lag behind. FastDDS acknowledges within its heartbeat period (about a second).
+        """
+        timeout = rclpy.duration.Duration(seconds=30.0 if self.settings.graph.record else 0.2)
+        for p in self._flush:
+            if not p.wait_for_all_acked(timeout):
+                self.get_logger().warning(f"{p.topic_name}: not every message was acknowledged")
 
     def fail(self, code: int, message: str) -> None:
         """Stop with an error line and a non-zero exit status."""
@@ -183,32 +200,67 @@ def make_executor(settings: Settings | None):
 
 def run_node(factory: Callable[[], FormationNode], args: Sequence[str] | None = None) -> int:
     """init, build the node, spin until it is done, shut down; returns the exit status."""
+    return run_nodes([factory], args)
+
+
+def run_nodes(factories: Sequence[Callable[[], FormationNode]],
+              args: Sequence[str] | None = None) -> int:
+    """Run several nodes in one process and one executor until every one is done.
+
+    The exit status is the first non-zero status of a node, else 0. With DDMR_PROFILE_DIR set,
+    the process runs under cProfile and writes <dir>/<pid>.prof (``bench`` uses it to say
+    where the time goes).
+    """
+    profile_dir = os.environ.get("DDMR_PROFILE_DIR")
+    if profile_dir:
+        import cProfile
+
+        profiler = cProfile.Profile()
+        try:
+            return profiler.runcall(_run_nodes, factories, args)
+        finally:
+            profiler.dump_stats(os.path.join(profile_dir, f"{os.getpid()}.prof"))
+    return _run_nodes(factories, args)
+
+
+def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
+               args: Sequence[str] | None) -> int:
     rclpy.init(args=args)
-    node = None
+    nodes: list[FormationNode] = []
     executor = None
-    code = EXIT_OK
     try:
         try:
-            node = factory()
+            for factory in factories:
+                nodes.append(factory())
         except NodeStartError as exc:
             print(f"error: {exc}", file=sys.stderr, flush=True)
             return EXIT_BAD_INPUT
-        executor = make_executor(node.settings)
-        executor.add_node(node)
-        while node.exit_code is None and rclpy.ok():
+        executor = make_executor(nodes[0].settings)
+        for node in nodes:
+            executor.add_node(node)
+        running = list(nodes)
+        while running and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
-            node.check_timeouts()
-        code = node.exit_code if node.exit_code is not None else EXIT_INTERRUPTED
+            for node in running:
+                node.check_timeouts()
+            failed = [n for n in running if n.exit_code not in (None, EXIT_OK)]
+            if failed:
+                return failed[0].exit_code
+            running = [n for n in running if n.exit_code is None]
+        if running:
+            return EXIT_INTERRUPTED
+        for node in nodes:
+            node.wait_acknowledged()
+        return EXIT_OK
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_INTERRUPTED
+        return EXIT_INTERRUPTED
     finally:
         if executor is not None:
             executor.shutdown()
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    return code
 
 
 def finite(*values: float) -> bool:

@@ -7,13 +7,15 @@ wheel_torque_cmd for t_k. Real time: it acts on every reference with the latest 
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from .. import conversions as conv
 from .. import protocol as proto
+from .. import wire
+from ..conversions import base_link
 from .base import FormationNode, run_node
 
 _INPUTS = (proto.ODOM, proto.JOINT_STATES, proto.REFERENCE)
@@ -22,8 +24,8 @@ _INPUTS = (proto.ODOM, proto.JOINT_STATES, proto.REFERENCE)
 class CtcControllerNode(FormationNode):
     """The core's CtcController behind three subscriptions and one publisher."""
 
-    def __init__(self) -> None:
-        super().__init__("ctc_controller_node")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("ctc_controller_node", **node_options)
         self.robot = self.robot_name()
         self.controller = self.settings.controller(self.robot)
         s = self.settings.scenario
@@ -32,9 +34,12 @@ class CtcControllerNode(FormationNode):
         qos = proto.offered_qos("")
         self.pub = self.create_publisher(JointState, proto.TORQUE_CMD, qos)
         self.gate_on(self.pub, consumers=1)  # the plant
-        self.create_subscription(Odometry, proto.ODOM, self.on_odom, qos)
-        self.create_subscription(JointState, proto.JOINT_STATES, self.on_joints, qos)
-        self.create_subscription(MultiDOFJointTrajectory, proto.REFERENCE, self.on_reference, qos)
+        self.joint = base_link(self.robot)
+        self.create_subscription(Odometry, proto.ODOM, self.on_odom, qos, raw=True)
+        self.create_subscription(JointState, proto.JOINT_STATES, self.on_joints, qos, raw=True)
+        self.create_subscription(
+            MultiDOFJointTrajectory, proto.REFERENCE, self.on_reference, qos, raw=True
+        )
         self.inputs: dict[int, dict[str, object]] = {}
         self.k = 0
         self.waiting(self.describe_missing)
@@ -44,22 +49,21 @@ class CtcControllerNode(FormationNode):
         missing = [f"{self.get_namespace()}/{n}" for n in _INPUTS if n not in have]
         return f"{', '.join(missing)} stamped {self.clock.stamp(self.k) * 1e-9:.3f} s"
 
-    def on_odom(self, msg: Odometry) -> None:
-        self.receive(proto.ODOM, msg, conv.pose_from_odometry)
+    def on_odom(self, data: bytes) -> None:
+        self.receive(proto.ODOM, data, wire.decode_odometry)
 
-    def on_joints(self, msg: JointState) -> None:
-        self.receive(proto.JOINT_STATES, msg, conv.wheels_from_joint_state)
+    def on_joints(self, data: bytes) -> None:
+        self.receive(proto.JOINT_STATES, data, wire.decode_joint_state)
 
-    def on_reference(self, msg: MultiDOFJointTrajectory) -> None:
-        self.receive(proto.REFERENCE, msg, conv.slot_from_reference)
+    def on_reference(self, data: bytes) -> None:
+        self.receive(proto.REFERENCE, data, lambda d: wire.decode_reference(d, self.joint))
 
-    def receive(self, name: str, msg, decode) -> None:
+    def receive(self, name: str, data: bytes, decode) -> None:
         try:
-            value = decode(msg)
+            stamp, value = decode(data)
         except ValueError as exc:
             self.get_logger().error(f"ignored {name}: {exc}")
             return
-        stamp = conv.stamp_ns(msg.header.stamp)
         expected = self.clock.stamp(self.k)
         if stamp != expected:
             self.get_logger().warning(

@@ -8,6 +8,7 @@ It is the graph's time keeper: /clock carries the sim time.
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
@@ -15,20 +16,21 @@ from sensor_msgs.msg import TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from .. import conversions as conv
 from .. import protocol as proto
+from .. import wire
 from .base import FormationNode, run_node
 
 
 class FormationPlannerNode(FormationNode):
     """The virtual structure behind one subscription per robot and the reference publishers."""
 
-    def __init__(self) -> None:
-        super().__init__("formation_planner_node")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("formation_planner_node", **node_options)
         s = self.settings
         self.robots = s.robots
         self.structure = s.virtual_structure()
-        self.clock = proto.StepClock.from_periods(s.scenario.control_period, s.scenario.marker_period)
+        sc = s.scenario
+        self.clock = proto.StepClock.from_periods(sc.control_period, sc.marker_period)
         self.steps = s.scenario.steps
         qos = proto.offered_qos("")
         self.ref_pubs = {
@@ -51,7 +53,7 @@ class FormationPlannerNode(FormationNode):
         for r in self.robots:
             self.create_subscription(
                 Odometry, proto.robot_topic(r, proto.GROUND_TRUTH),
-                lambda msg, r=r: self.on_ground_truth(r, msg), qos,
+                lambda data, r=r: self.on_ground_truth(r, data), qos, raw=True,
             )
         self.waiting(self.describe_missing)
 
@@ -60,13 +62,12 @@ class FormationPlannerNode(FormationNode):
         missing = [proto.robot_topic(r, proto.GROUND_TRUTH) for r in self.robots if r not in have]
         return f"{', '.join(missing)} stamped {self.clock.stamp(self.k) * 1e-9:.3f} s"
 
-    def on_ground_truth(self, robot: str, msg: Odometry) -> None:
+    def on_ground_truth(self, robot: str, data: bytes) -> None:
         try:
-            pose = conv.pose_from_odometry(msg)
+            stamp, pose = wire.decode_odometry(data)
         except ValueError as exc:
             self.get_logger().error(f"ignored /{robot}/{proto.GROUND_TRUTH}: {exc}")
             return
-        stamp = conv.stamp_ns(msg.header.stamp)
         expected = self.clock.stamp(self.k)
         if self.lockstep and stamp != expected:
             self.get_logger().warning(

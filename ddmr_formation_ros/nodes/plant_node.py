@@ -8,20 +8,21 @@ Real time: every period of the wall clock, integrate with the latest command and
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
-from .. import conversions as conv
 from .. import protocol as proto
+from .. import wire
 from .base import EXIT_BAD_INPUT, FormationNode, run_node
 
 
 class PlantNode(FormationNode):
     """One robot's plant: the core's RobotUnit behind three publishers and one subscription."""
 
-    def __init__(self) -> None:
-        super().__init__("plant_node")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("plant_node", **node_options)
         self.robot = self.robot_name()
         self.unit = self.settings.robot_unit(self.robot)
         self.clock = proto.StepClock.from_periods(
@@ -35,7 +36,7 @@ class PlantNode(FormationNode):
             proto.ODOM: self.create_publisher(Odometry, proto.ODOM, qos),
             proto.JOINT_STATES: self.create_publisher(JointState, proto.JOINT_STATES, qos),
         }
-        self.create_subscription(JointState, proto.TORQUE_CMD, self.on_command, qos)
+        self.create_subscription(JointState, proto.TORQUE_CMD, self.on_command, qos, raw=True)
         self.gate_on(self.pubs[proto.GROUND_TRUTH], consumers=1)  # the planner
         self.gate_on(self.pubs[proto.ODOM], consumers=1)  # the controller
         self.gate_on(self.pubs[proto.JOINT_STATES], consumers=1)  # the controller
@@ -58,16 +59,15 @@ class PlantNode(FormationNode):
         )
 
     # -- lockstep ---------------------------------------------------------------------------
-    def on_command(self, msg: JointState) -> None:
+    def on_command(self, data: bytes) -> None:
         try:
-            tau = conv.torques_from_command(msg)
+            stamp, tau = wire.decode_torque_command(data)
         except ValueError as exc:
             self.get_logger().error(f"ignored {proto.TORQUE_CMD}: {exc}")
             return
         if not self.lockstep:
             self.latest_command = tau
             return
-        stamp = conv.stamp_ns(msg.header.stamp)
         expected = self.clock.stamp(self.k)
         if stamp != expected:
             self.get_logger().warning(

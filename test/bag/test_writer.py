@@ -73,8 +73,12 @@ def assert_same(expected: Any, actual: Any, where: str = "msg") -> None:
         assert len(actual) == len(expected), where
         for i, (e, a) in enumerate(zip(expected, actual, strict=True)):
             assert_same(e, a, f"{where}[{i}]")
-    elif isinstance(expected, (str, bool, int, float)):
+    elif isinstance(expected, float):  # float32 fields (colors, scales) come back rounded
+        assert actual in (expected, float(np.float32(expected))), where
+    elif isinstance(expected, (str, bool, int)):
         assert actual == expected, where
+    elif isinstance(actual, (bytes, bytearray)):  # uint8[] decoded as bytes
+        assert bytes(expected) == actual, where
     else:  # numeric arrays: numpy, array.array, lists
         assert np.array_equal(np.asarray(expected), np.asarray(actual)), where
 
@@ -91,7 +95,7 @@ def written(tmp_path: Path) -> tuple[Path, list[tuple[str, str, int, Any]]]:
             for topic, msgtype, msg in sample_messages(k):
                 if topic not in handles:
                     handles[topic] = bag.add_topic(topic, msgtype, qos)
-                bag.write(handles[topic], k * 10_000_000, serialize_message(msg))
+                bag.write(handles[topic], k * 10_000_000, conv.serialize(msg))
                 records.append((topic, msgtype, k * 10_000_000, msg))
     return path, records
 

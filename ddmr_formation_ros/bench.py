@@ -1,0 +1,102 @@
+"""``ddmr-formation bench``: real-time factors offline and through the ROS graph.
+
+Measured on purpose, never in the unit tests. Every figure is a median over ``--runs`` runs of
+the same scenario, all in one invocation, so ratios compare like with like on a noisy machine.
+
+* offline, numerics only: the TeamStepper without building any message;
+* offline, ``simulate``: the same plus encoding every message and writing the bag;
+* graph, lockstep with the recorder: one process per node, and ``--composed`` (planner,
+  controllers and plants in one process); steady state between the planner's first and last
+  progress reports, so process start-up and shutdown are left out. The recorder's message
+  count is checked against what the scenario must produce (dropped = expected - recorded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from . import protocol
+from .bag.reader import open_bag
+from .settings import Settings, load_settings
+from .simulate import simulate
+
+
+def expected_messages(settings: Settings) -> int:
+    """How many messages a complete lockstep run records (every topic, every step)."""
+    steps = settings.scenario.steps + 1
+    clock = protocol.StepClock.from_periods(
+        settings.scenario.control_period, settings.scenario.marker_period
+    )
+    per_step = len(protocol.all_topics(settings.robots)) - 1  # markers counted apart
+    markers = sum(1 for k in range(steps) if clock.markers_due(k))
+    return steps * per_step + markers
+
+
+def _offline_numerics(settings: Settings) -> float:
+    stepper = settings.stepper()
+    t0 = time.perf_counter()
+    for _ in stepper:
+        pass
+    return settings.scenario.duration / (time.perf_counter() - t0)
+
+
+def _offline_simulate(settings: Settings, tmp: Path, i: int) -> float:
+    t0 = time.perf_counter()
+    simulate(settings, tmp / f"offline{i}", show_progress=False)
+    return settings.scenario.duration / (time.perf_counter() - t0)
+
+
+def _graph(settings: Settings, params_file: Path, overrides: dict, tmp: Path, name: str,
+           composed: bool) -> tuple[float, int]:
+    from .launcher.launch import launch
+
+    bag = tmp / name
+    result = launch(settings, params_file, overrides, bag, show_progress=False,
+                    log_dir=tmp / f"{name}_logs", composed=composed)
+    if result.code != 0:
+        raise RuntimeError(f"graph run failed: {result.reason}")
+    with open_bag(bag) as b:
+        dropped = expected_messages(settings) - b.message_count
+    return result.real_time_factor or float("nan"), dropped
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Run the benchmarks and print a table of medians."""
+    overrides = {"scenario.duration": args.duration}
+    settings, params_file = load_settings(args.scenario, None, overrides)
+    rows: dict[str, list[float]] = {}
+    drops: dict[str, list[int]] = {}
+    with tempfile.TemporaryDirectory(prefix="ddmr-bench-") as tmpdir:
+        tmp = Path(tmpdir)
+        for i in range(args.runs):
+            print(f"run {i + 1}/{args.runs} ...", flush=True)
+            rows.setdefault("offline, numerics only", []).append(_offline_numerics(settings))
+            rows.setdefault("offline, simulate (bag written)", []).append(
+                _offline_simulate(settings, tmp, i)
+            )
+            if not args.offline_only:
+                for label, composed in (("graph, one process per node", False),
+                                        ("graph, composed", True)):
+                    rtf, dropped = _graph(settings, params_file.resolve(), overrides, tmp,
+                                          f"{'c' if composed else 'p'}{i}", composed)
+                    rows.setdefault(label, []).append(rtf)
+                    drops.setdefault(label, []).append(dropped)
+    print()
+    print(f"scenario {settings.scenario.name}, {args.duration:g} s simulated, "
+          f"{settings.scenario.control_period * 1e3:g} ms control period, {args.runs} runs")
+    print(f"{'mode':<36} {'median RTF':>10} {'min':>8} {'max':>8} {'dropped':>8}")
+    for label, values in rows.items():
+        d = drops.get(label)
+        dropped = f"{max(d)}" if d else "-"
+        print(f"{label:<36} {statistics.median(values):>10.1f} {min(values):>8.1f} "
+              f"{max(values):>8.1f} {dropped:>8}")
+    base = statistics.median(rows["offline, simulate (bag written)"])
+    for label in ("graph, one process per node", "graph, composed"):
+        if label in rows:
+            ratio = base / statistics.median(rows[label])
+            print(f"offline simulate / {label}: {ratio:.1f}x")
+    return 0

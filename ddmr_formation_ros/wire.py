@@ -1,0 +1,376 @@
+"""Fast CDR encoding and decoding of the graph's hot-path messages.
+
+The lockstep graph moves about 18 messages per 10 ms step, and building rclpy message objects
+and (de)serializing them costs more than the physics. This module writes and reads the
+serialized form (little-endian XCDR1, what rmw_fastrtps puts on the wire and rosbag2 stores)
+of the five message types the nodes exchange, with one precompiled ``struct`` layout per
+message shape. The bytes decode (in rclpy, rosbags and mcap-ros2) to exactly the message that
+``rclpy.serialization.serialize_message`` would encode, and equal its bytes except that padding
+is always zero (rclpy leaves whatever was in its buffer in padding bytes, and appends stray
+bytes after some JointStates), so a run's payloads are deterministic. Nodes publish them raw,
+subscribers read them raw, and ``simulate`` writes them to the bag unchanged.
+
+Layout rules (XCDR1): a 4-byte encapsulation header ``00 01 00 00``; offsets count from after
+it; primitives align to their size; strings are a uint32 length (with the NUL) then the bytes;
+sequences a uint32 count then the aligned elements.
+
+Field mapping (shared/INTERFACES.md): see the encoders' docstrings.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from functools import lru_cache
+
+from .core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
+
+WORLD_FRAME = "world"
+ENCAPSULATION = b"\x00\x01\x00\x00"
+_NS = 1_000_000_000
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<iI")
+
+
+class _Layout:
+    """Builds a struct format for one message shape: values, constant strings and padding."""
+
+    def __init__(self) -> None:
+        self.parts = ["<4s"]  # encapsulation header, passed as the first value
+        self.pos = 0
+
+    def align(self, n: int) -> None:
+        pad = (-self.pos) % n
+        if pad:
+            self.parts.append(f"{pad}x")
+            self.pos += pad
+
+    def prim(self, code: str, size: int, count: int = 1) -> None:
+        self.align(size)
+        self.parts.append(f"{count}{code}" if count > 1 else code)
+        self.pos += size * count
+
+    def zeros(self, size: int, count: int) -> None:
+        """count zero-valued primitives of this size (aligned; written as pad bytes)."""
+        self.align(size)
+        self.parts.append(f"{size * count}x")
+        self.pos += size * count
+
+    def string(self, text: str) -> None:
+        """A constant string: its length and bytes are written as padding-free constants."""
+        raw = text.encode() + b"\x00"
+        self.prim("I", 4)
+        self.parts.append(f"{len(raw)}s")
+        self.pos += len(raw)
+
+    def compile(self) -> struct.Struct:
+        return struct.Struct("".join(self.parts))
+
+
+def _str(text: str) -> tuple[int, bytes]:
+    raw = text.encode() + b"\x00"
+    return len(raw), raw
+
+
+# -------------------------------------------------------------------------------- Odometry
+@lru_cache(maxsize=64)
+def _odometry_layout(frame: str, child: str) -> tuple[struct.Struct, tuple]:
+    lay = _Layout()
+    lay.prim("i", 4)
+    lay.prim("I", 4)  # header.stamp
+    lay.string(frame)
+    lay.string(child)
+    lay.prim("d", 8, 7)  # pose.pose: position xyz, orientation xyzw
+    lay.zeros(8, 36)  # pose.covariance
+    lay.prim("d", 8, 6)  # twist.twist: linear xyz, angular xyz
+    lay.zeros(8, 36)  # twist.covariance
+    return lay.compile(), (*_str(frame), *_str(child))
+
+
+def encode_odometry(stamp: int, child_frame: str, pose: Pose2D, frame: str = WORLD_FRAME) -> bytes:
+    """nav_msgs/Odometry: pose of A in ``frame`` (z = 0, yaw as quaternion about z), twist in
+    the child frame: linear.x = v (m/s), angular.z = omega (rad/s); covariances zero."""
+    st, (lf, f, lc, c) = _odometry_layout(frame, child_frame)
+    sec, nsec = divmod(stamp, _NS)
+    half = 0.5 * pose.yaw
+    return st.pack(
+        ENCAPSULATION, sec, nsec, lf, f, lc, c,
+        pose.x, pose.y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half),
+        pose.v, 0.0, 0.0, 0.0, 0.0, pose.omega,
+    )
+
+
+# ------------------------------------------------------------------------------ JointState
+@lru_cache(maxsize=8)
+def _joint_state_layout(n_pos: int, n_vel: int, n_eff: int) -> struct.Struct:
+    lay = _Layout()
+    lay.prim("i", 4)
+    lay.prim("I", 4)
+    lay.string("")  # header.frame_id
+    lay.prim("I", 4)  # name count
+    for name in WHEEL_JOINTS:
+        lay.string(name)
+    for n in (n_pos, n_vel, n_eff):
+        lay.prim("I", 4)
+        if n:
+            lay.prim("d", 8, n)
+    return lay.compile()
+
+
+_EMPTY = _str("")
+_NAMES = tuple(x for name in WHEEL_JOINTS for x in _str(name))
+
+
+def encode_joint_state(stamp: int, wheels: WheelState) -> bytes:
+    """sensor_msgs/JointState of the wheels [right, left]: angle (rad), speed (rad/s), applied
+    effort (N m); empty frame."""
+    sec, nsec = divmod(stamp, _NS)
+    return _joint_state_layout(2, 2, 2).pack(
+        ENCAPSULATION, sec, nsec, *_EMPTY, 2, *_NAMES,
+        2, wheels.angle_r, wheels.angle_l, 2, wheels.speed_r, wheels.speed_l,
+        2, wheels.effort_r, wheels.effort_l,
+    )
+
+
+def encode_torque_command(stamp: int, tau_r: float, tau_l: float) -> bytes:
+    """sensor_msgs/JointState wheel_torque_cmd: effort = [tau_r, tau_l] (N m), no position or
+    velocity."""
+    sec, nsec = divmod(stamp, _NS)
+    return _joint_state_layout(0, 0, 2).pack(
+        ENCAPSULATION, sec, nsec, *_EMPTY, 2, *_NAMES, 0, 0, 2, tau_r, tau_l
+    )
+
+
+# -------------------------------------------------------------------- MultiDOFJointTrajectory
+@lru_cache(maxsize=64)
+def _reference_layout(joint: str) -> tuple[struct.Struct, tuple]:
+    lay = _Layout()
+    lay.prim("i", 4)
+    lay.prim("I", 4)
+    lay.string(WORLD_FRAME)
+    lay.prim("I", 4)  # joint_names count = 1
+    lay.string(joint)
+    lay.prim("I", 4)  # points count = 1
+    lay.prim("I", 4)  # transforms count = 1
+    lay.prim("d", 8, 7)  # translation xyz, rotation xyzw
+    lay.prim("I", 4)  # velocities count = 1
+    lay.prim("d", 8, 6)
+    lay.prim("I", 4)  # accelerations count = 1
+    lay.prim("d", 8, 6)
+    lay.prim("i", 4)
+    lay.prim("I", 4)  # time_from_start
+    return lay.compile(), (*_str(WORLD_FRAME), 1, *_str(joint))
+
+
+def encode_reference(stamp: int, joint: str, ref: SlotReference) -> bytes:
+    """trajectory_msgs/MultiDOFJointTrajectory with one joint and one point in frame world:
+    transforms[0] = slot position (m) and yaw theta; velocities[0] = (vx, vy) m/s, angular.z =
+    omega; accelerations[0] = (ax, ay) m/s^2, angular.z = alpha; time_from_start 0."""
+    st, head = _reference_layout(joint)
+    sec, nsec = divmod(stamp, _NS)
+    half = 0.5 * ref.theta
+    return st.pack(
+        ENCAPSULATION, sec, nsec, *head, 1,
+        1, ref.x, ref.y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half),
+        1, ref.vx, ref.vy, 0.0, 0.0, 0.0, ref.omega,
+        1, ref.ax, ref.ay, 0.0, 0.0, 0.0, ref.alpha,
+        0, 0,
+    )
+
+
+# -------------------------------------------------------------------- Clock, TimeReference
+_CLOCK = struct.Struct("<4siI")
+
+
+def encode_clock(stamp: int) -> bytes:
+    """rosgraph_msgs/Clock = stamp (ns)."""
+    return _CLOCK.pack(ENCAPSULATION, *divmod(stamp, _NS))
+
+
+@lru_cache(maxsize=8)
+def _time_reference_layout(source: str) -> tuple[struct.Struct, tuple]:
+    lay = _Layout()
+    lay.prim("i", 4)
+    lay.prim("I", 4)
+    lay.string("")
+    lay.prim("i", 4)
+    lay.prim("I", 4)  # time_ref
+    lay.string(source)
+    return lay.compile(), _str(source)
+
+
+def encode_time_reference(stamp: int, time_ref: int, source: str) -> bytes:
+    """sensor_msgs/TimeReference: header.stamp = stamp, time_ref (both ns), source."""
+    st, (ls, s) = _time_reference_layout(source)
+    return st.pack(ENCAPSULATION, *divmod(stamp, _NS), *_EMPTY, *divmod(time_ref, _NS), ls, s)
+
+
+# ---------------------------------------------------------------------------------- reading
+class WireError(ValueError):
+    """A serialized message that cannot be read: one line naming the field."""
+
+
+class _Reader:
+    __slots__ = ("data", "pos", "what")
+
+    def __init__(self, data: bytes, what: str) -> None:
+        if len(data) < 4 or data[1] != 1:
+            raise WireError(f"{what}: not a little-endian CDR message")
+        self.data = data
+        self.pos = 0
+        self.what = what
+
+    def align(self, n: int) -> None:
+        self.pos += (-self.pos) % n
+
+    def unpack(self, st: struct.Struct, size: int) -> tuple:
+        self.align(size)
+        try:
+            out = st.unpack_from(self.data, 4 + self.pos)
+        except struct.error:
+            raise WireError(f"{self.what}: message is truncated") from None
+        self.pos += st.size
+        return out
+
+    def u32(self) -> int:
+        return self.unpack(_U32, 4)[0]
+
+    def string(self) -> str:
+        n = self.u32()
+        start = 4 + self.pos
+        raw = self.data[start:start + n]
+        if len(raw) != n or n == 0:
+            raise WireError(f"{self.what}: message is truncated")
+        self.pos += n
+        return raw[:-1].decode()
+
+    def doubles(self, n: int) -> tuple[float, ...]:
+        return self.unpack(_doubles(n), 8)
+
+    def double_seq(self, field: str, limit: int = 64) -> tuple[float, ...]:
+        n = self.u32()
+        if n > limit:
+            raise WireError(f"{self.what}: field '{field}' has {n} values")
+        return self.doubles(n) if n else ()
+
+
+@lru_cache(maxsize=16)
+def _doubles(n: int) -> struct.Struct:
+    return struct.Struct(f"<{n}d")
+
+
+def read_stamp(data: bytes) -> int:
+    """header.stamp (ns) of any message that starts with a Header or a Time."""
+    sec, nsec = _TIME.unpack_from(data, 4)
+    return sec * _NS + nsec
+
+
+def _finite(what: str, names: tuple[str, ...], values: tuple[float, ...]) -> None:
+    for name, v in zip(names, values, strict=True):
+        if not math.isfinite(v):
+            raise WireError(f"{what}: field '{name}' is not finite ({v})")
+
+
+def _yaw(x: float, y: float, z: float, w: float, what: str, field: str) -> float:
+    if x == 0.0 and y == 0.0 and z == 0.0 and w == 0.0:
+        raise WireError(f"{what}: field '{field}' is a zero quaternion")
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+_ODOM_FIELDS = ("pose.position.x", "pose.position.y", "pose.orientation.x", "pose.orientation.y",
+                "pose.orientation.z", "pose.orientation.w", "twist.linear.x", "twist.angular.z")
+
+
+def decode_odometry(data: bytes) -> tuple[int, Pose2D]:
+    """(stamp ns, Pose2D) of a serialized nav_msgs/Odometry; WireError naming a bad field."""
+    r = _Reader(data, "Odometry")
+    stamp = read_stamp(data)
+    r.pos = 8
+    r.string()
+    r.string()
+    px, py, _, qx, qy, qz, qw = r.doubles(7)
+    r.doubles(36)
+    vx, _, _, _, _, wz = r.doubles(6)
+    _finite("Odometry", _ODOM_FIELDS, (px, py, qx, qy, qz, qw, vx, wz))
+    return stamp, Pose2D(px, py, _yaw(qx, qy, qz, qw, "Odometry", "pose.orientation"), vx, wz)
+
+
+def _joint_arrays(data: bytes, what: str) -> tuple[int, tuple[int, int], list[tuple[float, ...]]]:
+    r = _Reader(data, what)
+    stamp = read_stamp(data)
+    r.pos = 8
+    r.string()
+    n = r.u32()
+    if n > 64:
+        raise WireError(f"{what}: field 'name' has {n} entries")
+    names = [r.string() for _ in range(n)]
+    if len(names) != 2 or set(names) != set(WHEEL_JOINTS):
+        raise WireError(
+            f"{what}: field 'name' must be exactly {list(WHEEL_JOINTS)} (any order), got {names}"
+        )
+    order = (0, 1) if names[0] == WHEEL_JOINTS[0] else (1, 0)
+    arrays = [r.double_seq(f) for f in ("position", "velocity", "effort")]
+    return stamp, order, arrays
+
+
+def _pair(what: str, field: str, values: tuple[float, ...], order: tuple[int, int]
+          ) -> tuple[float, float]:
+    if len(values) != 2:
+        raise WireError(f"{what}: field '{field}' must have 2 values (one per wheel), "
+                        f"got {len(values)}")
+    a, b = values[order[0]], values[order[1]]
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise WireError(f"{what}: field '{field}' is not finite: [{a}, {b}] (right, left)")
+    return a, b
+
+
+def decode_joint_state(data: bytes) -> tuple[int, WheelState]:
+    """(stamp ns, WheelState) of a serialized joint_states message, mapped by joint name."""
+    what = "JointState"
+    stamp, order, (pos, vel, eff) = _joint_arrays(data, what)
+    ar, al = _pair(what, "position", pos, order)
+    sr, sl = _pair(what, "velocity", vel, order)
+    er, el = _pair(what, "effort", eff, order)
+    return stamp, WheelState(ar, al, sr, sl, er, el)
+
+
+def decode_torque_command(data: bytes) -> tuple[int, tuple[float, float]]:
+    """(stamp ns, (tau_r, tau_l) N m) of a serialized wheel_torque_cmd, mapped by joint name."""
+    what = "wheel torque command"
+    stamp, order, (_, _, eff) = _joint_arrays(data, what)
+    return stamp, _pair(what, "effort", eff, order)
+
+
+_REF_FIELDS = ("transforms[0].translation.x", "transforms[0].translation.y",
+               "transforms[0].rotation.x", "transforms[0].rotation.y",
+               "transforms[0].rotation.z", "transforms[0].rotation.w",
+               "velocities[0].linear.x", "velocities[0].linear.y", "velocities[0].angular.z",
+               "accelerations[0].linear.x", "accelerations[0].linear.y",
+               "accelerations[0].angular.z")
+
+
+def decode_reference(data: bytes, joint: str | None = None) -> tuple[int, SlotReference]:
+    """(stamp ns, SlotReference) of a serialized reference (first joint, first point)."""
+    what = "reference"
+    r = _Reader(data, what)
+    stamp = read_stamp(data)
+    r.pos = 8
+    r.string()
+    n = r.u32()
+    names = [r.string() for _ in range(min(n, 64))]
+    if n != 1:
+        raise WireError(f"{what}: field 'joint_names' must hold one joint, got {names}")
+    if joint is not None and names[0] != joint:
+        raise WireError(f"{what}: field 'joint_names' is {names}, expected ['{joint}']")
+    if r.u32() < 1:
+        raise WireError(f"{what}: field 'points' is empty")
+    values = []
+    for field, count in (("transforms", 7), ("velocities", 6), ("accelerations", 6)):
+        if r.u32() < 1:
+            raise WireError(f"{what}: field 'points[0].{field}' is empty")
+        values.append(r.doubles(count))
+        # Further elements (if any) are ignored; only the first is read.
+    (tx, ty, _, qx, qy, qz, qw), (vx, vy, _, _, _, wz), (ax, ay, _, _, _, az) = values
+    _finite(what, _REF_FIELDS, (tx, ty, qx, qy, qz, qw, vx, vy, wz, ax, ay, az))
+    theta = _yaw(qx, qy, qz, qw, what, "transforms[0].rotation")
+    return stamp, SlotReference(tx, ty, theta, vx, vy, wz, ax, ay, az)
