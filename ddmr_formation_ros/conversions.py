@@ -72,46 +72,40 @@ __all__ = [
 
 
 def serialize(msg: Any) -> bytes:
-    """Serialize a message to CDR exactly as a publisher puts it on the wire.
+    """Serialize an rclpy message to canonical CDR: deterministic, as a recorder receives it.
 
-    ``rclpy.serialization.serialize_message`` returns rmw's *estimated* size: for a JointState
-    with empty float64 sequences (every ``wheel_torque_cmd``) it appends up to 4 uninitialized
-    bytes per empty sequence. Strict CDR readers (rosbags) reject such trailing bytes, so a
-    JointState is trimmed to its data; the other types of the contract come out exact already.
-    (Alignment padding inside the data is left as rmw writes it: not necessarily zero.)
+    ``rclpy.serialization.serialize_message`` leaves whatever was in its buffer in padding
+    bytes and may append stray bytes (after a JointState with empty sequences), so two equal
+    messages may serialize differently. Here the bytes are rewritten by rosbags' serializer
+    (padding zero) and padded to a multiple of 4 with zeros, as the DDS payload is. Used off
+    the hot path (markers); the per-step messages come from :mod:`ddmr_formation_ros.wire`.
     """
-    data = serialize_message(msg)
-    if type(msg) is JointState and data[:2] == b"\x00\x01":
-        return data[: _joint_state_cdr_size(data)]
-    return data
+    name = _type_name(type(msg))
+    store = _rosbags_typestore()
+    raw = serialize_message(msg)
+    msgdef = store.get_msgdef(name)
+    # Parse without rosbags' size check: rclpy's stray trailing bytes are dropped here.
+    value = msgdef.deserialize_cdr_le(raw[4:], 0, msgdef.cls, store)[0]
+    data = bytes(store.serialize_cdr(value, name))
+    return data + b"\x00" * (-len(data) % 4)
 
 
-def _joint_state_cdr_size(data: bytes) -> int:
-    """Return the length of the little-endian CDR of a JointState without trailing bytes.
-
-    XCDR1 rules: offsets count from after the 4-byte encapsulation header, primitives align to
-    their size, a sequence is a uint32 count followed by its aligned elements.
-    """
-    u32 = _U32.unpack_from
-    o = 8  # header.stamp: int32 sec, uint32 nanosec
-    o += 4 + u32(data, 4 + o)[0]  # header.frame_id: uint32 length incl. NUL, bytes
-    o = (o + 3) & ~3
-    (count,) = u32(data, 4 + o)
-    o += 4
-    for _ in range(count):  # name: strings
-        o = (o + 3) & ~3
-        o += 4 + u32(data, 4 + o)[0]
-    for _ in range(3):  # position, velocity, effort: float64[]
-        o = (o + 3) & ~3
-        (count,) = u32(data, 4 + o)
-        o += 4
-        if count:
-            o = (o + 7) & ~7
-            o += 8 * count
-    return 4 + o
+def _type_name(cls: type) -> str:
+    """'visualization_msgs/msg/MarkerArray' of an rclpy message class."""
+    package = cls.__module__.split(".")[0]
+    return f"{package}/msg/{cls.__name__}"
 
 
-# --------------------------------------------------------------------------------------- time
+_TYPESTORE: Any = None
+
+
+def _rosbags_typestore() -> Any:
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
 
 
 def time_msg(stamp_ns: int) -> Time:

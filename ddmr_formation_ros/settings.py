@@ -10,6 +10,7 @@ exactly these, with the descriptions, and hand the values back to :func:`setting
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ from .core.formation import SHAPES, Formation, VirtualStructure, shape_offsets
 from .core.noise import MeasurementNoise, NoiseSettings
 from .core.plant import Friction, Plant, PlantState, Push
 from .core.robot import RobotParams
-from .core.stepper import RobotUnit, TeamStepper
+from .core.stepper import Link, RobotUnit, TeamStepper
 from .core.trajectory import TRAJECTORY_TYPES, Trajectory, make_trajectory
 
 DOUBLE, INTEGER, STRING, BOOL, DOUBLES, STRINGS = (
@@ -276,14 +277,15 @@ class Settings:
         self.robot_index(robot)
         return CtcController(self.robot, self.gains, self.scenario.control_period)
 
-    def stepper(self) -> TeamStepper:
-        """The whole team in lockstep, at step 0."""
+    def stepper(self, link: Link | None = None) -> TeamStepper:
+        """The whole team in lockstep, at step 0 (``link``: see TeamStepper)."""
         return TeamStepper(
             [self.robot_unit(r) for r in self.robots],
             self.virtual_structure(),
             [self.controller(r) for r in self.robots],
             self.scenario.control_period,
             self.scenario.steps,
+            link,
         )
 
 
@@ -292,17 +294,34 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _as_float(v: int | float) -> float:
+    """float(v), or inf for an integer too large for a double (float() raises OverflowError)."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
+def _show(v: Any) -> str:
+    """repr(v) for messages, shortened (a huge integer has a huge, or even no, repr)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 10**30:
+        return f"an integer of about 1e{abs(v).bit_length() * math.log10(2):.0f}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_show(a) for a in v) + "]"
+    return repr(v)
+
+
 def check_type(spec: ParamSpec, value: Any) -> Any:
     """Return value converted to the spec's type, or raise ParameterError naming it."""
     t = spec.type
-    bad = ParameterError(spec.name, f"must be {_article(t)}, got {value!r}")
+    bad = ParameterError(spec.name, f"must be {_article(t)}, got {_show(value)}")
     if t == DOUBLE:
         if not _is_number(value):
             raise bad
-        value = float(value)
-        if not math.isfinite(value):
-            raise ParameterError(spec.name, f"must be finite, got {value!r}")
-        return value
+        number = _as_float(value)
+        if not math.isfinite(number):
+            raise ParameterError(spec.name, f"must be finite, got {_show(value)}")
+        return number
     if t == INTEGER:
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad
@@ -322,9 +341,10 @@ def check_type(spec: ParamSpec, value: Any) -> Any:
         if not all(ok(v) for v in value):
             raise bad
         if t == DOUBLES:
-            value = [float(v) for v in value]
-            if not all(math.isfinite(v) for v in value):
-                raise ParameterError(spec.name, f"must hold finite numbers, got {value!r}")
+            numbers = [_as_float(v) for v in value]
+            if not all(math.isfinite(v) for v in numbers):
+                raise ParameterError(spec.name, f"must hold finite numbers, got {_show(value)}")
+            return numbers
         return list(value)
     raise AssertionError(t)
 
@@ -378,6 +398,11 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
 
     period = _positive("scenario.control_period", v["scenario.control_period"])
     duration = _positive("scenario.duration", v["scenario.duration"])
+    if round(duration / period) < 1:
+        raise ParameterError(
+            "scenario.duration",
+            f"must be at least one scenario.control_period ({period}), got {duration}",
+        )
     substep = _positive("scenario.integration_step", v["scenario.integration_step"])
     if substep > period:
         raise ParameterError(
@@ -484,6 +509,28 @@ def _offsets(
 
 
 # -- parameter files --------------------------------------------------------------------------
+class _ParamLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, but numbers in exponent form without a dot (``1e-3``, ``2E5``)
+    are floats, as ROS 2's parameter parser reads them (PyYAML's YAML 1.1 rules make them
+    strings, so ``integration_step: 1e-3`` would be rejected as "not a number")."""
+
+
+_ParamLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML text (a parameter file or a ``-p`` value) as ROS 2 reads parameter values.
+
+    Raises:
+        yaml.YAMLError: the text is not YAML.
+    """
+    return yaml.load(text, Loader=_ParamLoader)  # a SafeLoader subclass: safe
+
+
 def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any], source: str) -> None:
     for key, value in tree.items():
         if not isinstance(key, str):
@@ -510,7 +557,7 @@ def read_parameter_file(path: str | Path) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError("--config", f"cannot read parameter file {label}: {exc}") from None
     try:
-        doc = yaml.safe_load(text)
+        doc = parse_yaml(text)
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         line = f" at line {where.line + 1}" if where is not None else ""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import protocol
+from . import protocol, wire
 from .bag.writer import BagWriter, qos_yaml
 from .progress import Progress
 from .settings import Settings
@@ -25,7 +25,7 @@ def simulate(settings: Settings, out: str | Path, show_progress: bool = True) ->
     clock = protocol.StepClock.from_periods(
         settings.scenario.control_period, settings.scenario.marker_period
     )
-    stepper = settings.stepper()
+    stepper = settings.stepper(link=wire.WireLink())
     progress = Progress(
         f"simulate {settings.scenario.name}", settings.scenario.duration, enabled=show_progress
     )

@@ -7,7 +7,8 @@ of the five message types the nodes exchange, with one precompiled ``struct`` la
 message shape. The bytes decode (in rclpy, rosbags and mcap-ros2) to exactly the message that
 ``rclpy.serialization.serialize_message`` would encode, and equal its bytes except that padding
 is always zero (rclpy leaves whatever was in its buffer in padding bytes, and appends stray
-bytes after some JointStates), so a run's payloads are deterministic. Nodes publish them raw,
+bytes after some JointStates) and that the length is padded to a multiple of 4, as the DDS
+payload is (so a recorder receives the same bytes), so a run's payloads are deterministic. Nodes publish them raw,
 subscribers read them raw, and ``simulate`` writes them to the bag unchanged.
 
 Layout rules (XCDR1): a 4-byte encapsulation header ``00 01 00 00``; offsets count from after
@@ -64,6 +65,8 @@ class _Layout:
         self.pos += len(raw)
 
     def compile(self) -> struct.Struct:
+        # The DDS payload is padded to a multiple of 4 bytes: a recorder gets it that way.
+        self.align(4)
         return struct.Struct("".join(self.parts))
 
 
@@ -179,7 +182,7 @@ def encode_reference(stamp: int, joint: str, ref: SlotReference) -> bytes:
 
 
 # -------------------------------------------------------------------- Clock, TimeReference
-_CLOCK = struct.Struct("<4siI")
+_CLOCK = struct.Struct("<4siI")  # 12 bytes: already a multiple of 4
 
 
 def encode_clock(stamp: int) -> bytes:
@@ -374,3 +377,19 @@ def decode_reference(data: bytes, joint: str | None = None) -> tuple[int, SlotRe
     _finite(what, _REF_FIELDS, (tx, ty, qx, qy, qz, qw, vx, vy, wz, ax, ay, az))
     theta = _yaw(qx, qy, qz, qw, what, "transforms[0].rotation")
     return stamp, SlotReference(tx, ty, theta, vx, vy, wz, ax, ay, az)
+
+
+class WireLink:
+    """The round trip of a value through its message: what a subscriber decodes.
+
+    ``simulate`` passes it to the TeamStepper so that the controllers see exactly the numbers
+    they see in the graph (a yaw carried as a quaternion comes back rounded in its last bits).
+    """
+
+    def pose(self, pose: Pose2D) -> Pose2D:
+        """An odometry pose after encode_odometry then decode_odometry."""
+        return decode_odometry(encode_odometry(0, "", pose))[1]
+
+    def reference(self, ref: SlotReference) -> SlotReference:
+        """A slot reference after encode_reference then decode_reference."""
+        return decode_reference(encode_reference(0, "", ref))[1]

@@ -8,6 +8,7 @@ the graph (bag_recorder_node) or ``simulate`` wrote it.
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import re
@@ -29,13 +30,9 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from ddmr_formation_ros import wire
 from ddmr_formation_ros.bag.errors import BagError
-from ddmr_formation_ros.conversions import (
-    stamp_ns,
-    torques_from_command,
-    wheels_from_joint_state,
-    yaw_from_quaternion,
-)
+from ddmr_formation_ros.core.types import SlotReference
 
 __all__ = ["Bag", "RobotRun", "RunData", "iter_messages", "open_bag", "read_run"]
 
@@ -181,20 +178,21 @@ class Bag:
                 meta = self._storage.metadata
                 self.start_ns, self.end_ns = meta.start_time, meta.end_time - 1
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
-        """Yield (topic, msgtype, log_time_ns, message) in log-time order.
+    def raw_messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[str, str, int, bytes]]:
+        """Yield (topic, msgtype, log_time_ns, serialized CDR bytes) in log-time order.
 
         Args:
             topics: only these topics (None: all). Unknown topics are ignored.
 
         Raises:
-            BagError: a record cannot be read or deserialized.
+            BagError: a record cannot be read.
         """
         wanted = None if topics is None else set(topics)
         connections = [c for c in self._connections if wanted is None or c.topic in wanted]
         if not connections:
             return
-        deserialize = _tolerant_deserializer(self._typestore)
         try:
             if self._reader is not None:
                 source = self._reader.messages(connections=connections)
@@ -202,17 +200,32 @@ class Bag:
                 assert self._storage is not None
                 source = self._storage.messages(connections)
             for connection, log_time, raw in source:
-                yield (
-                    connection.topic,
-                    connection.msgtype,
-                    log_time,
-                    deserialize(raw, connection.msgtype),
-                )
-        except (AnyReaderError, ReaderError, SerdeError, OSError, ValueError, TypesysError) as err:
+                yield connection.topic, connection.msgtype, log_time, raw
+        except (AnyReaderError, ReaderError, OSError, ValueError, TypesysError) as err:
             first = (str(err).splitlines() or [type(err).__name__])[0]
             raise BagError(
                 f"{self.path}: cannot read messages ({first}); {_REINDEX_HINT}"
             ) from None
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
+        """Yield (topic, msgtype, log_time_ns, deserialized message) in log-time order.
+
+        Args:
+            topics: only these topics (None: all). Unknown topics are ignored.
+
+        Raises:
+            BagError: a record cannot be read or deserialized.
+        """
+        deserialize = _tolerant_deserializer(self._typestore)
+        for topic, msgtype, log_time, raw in self.raw_messages(topics):
+            try:
+                msg = deserialize(raw, msgtype)
+            except (SerdeError, ValueError, TypesysError) as err:
+                first = (str(err).splitlines() or [type(err).__name__])[0]
+                raise BagError(
+                    f"{self.path}: cannot decode a {msgtype} on {topic} ({first})"
+                ) from None
+            yield topic, msgtype, log_time, msg
 
     def close(self) -> None:
         """Close the files; later calls do nothing."""
@@ -327,26 +340,21 @@ class RunData:
 _GROUND_TRUTH = re.compile(r"^/(?P<robot>.+)/ground_truth$")
 
 
-def _pair_or_nan(read: Any, msg: Any) -> tuple[float, float]:
-    """Return ``read(msg)`` as a (right, left) pair, or NaNs when the message is invalid."""
-    try:
-        return read(msg)
-    except (ValueError, TypeError, AttributeError, IndexError):
-        return (math.nan, math.nan)
-
-
-def _speeds(msg: Any) -> tuple[float, float]:
-    """Return (speed_r, speed_l) in rad/s of a joint_states message."""
-    wheels = wheels_from_joint_state(msg)
-    return wheels.speed_r, wheels.speed_l
+_NAN3 = (math.nan, math.nan, math.nan)
+_NAN2 = (math.nan, math.nan)
 
 
 def read_run(path: str | os.PathLike[str]) -> RunData:
     """Read every robot's actual and desired motion (and torques, wheel speeds) from a bag.
 
     A robot is any namespace with both ``/<robot>/ground_truth`` and ``/<robot>/reference``.
-    Rows are the header stamps present on both topics, sorted (a repeated stamp keeps its last
-    message). Only the needed topics are read.
+    Messages are decoded straight from their CDR bytes (:mod:`ddmr_formation_ros.wire`); a
+    message that does not decode gives NaNs in its row. Rows are the ground-truth stamps:
+
+    * lockstep bags stamp both topics t_k, so the rows are the stamps present on both;
+    * in a real-time bag the stamps differ; each ground truth is then paired with the latest
+      reference before it, moved forward to the ground truth's stamp with the reference's own
+      velocity (first order), so the error is not inflated by the time between the two.
 
     Raises:
         BagError: see :func:`open_bag`.
@@ -358,7 +366,7 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
             if (m := _GROUND_TRUTH.match(topic)) and f"/{m.group('robot')}/reference" in bag.topics
         )
         actual: dict[str, dict[int, tuple[float, float, float]]] = {r: {} for r in robots}
-        desired: dict[str, dict[int, tuple[float, float, float]]] = {r: {} for r in robots}
+        desired: dict[str, dict[int, SlotReference | None]] = {r: {} for r in robots}
         torque: dict[str, dict[int, tuple[float, float]]] = {}
         speed: dict[str, dict[int, tuple[float, float]]] = {}
         handlers: dict[str, tuple[str, str]] = {}
@@ -371,30 +379,39 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
             if f"/{robot}/joint_states" in bag.topics:
                 handlers[f"/{robot}/joint_states"] = (robot, "speed")
                 speed[robot] = {}
-
-        for topic, _, _, msg in bag.messages(handlers):
+        for topic, _, _, raw in bag.raw_messages(handlers):
             robot, kind = handlers[topic]
-            stamp = stamp_ns(msg.header.stamp)
-            if kind == "actual":
-                pose = msg.pose.pose
-                q = pose.orientation
-                actual[robot][stamp] = (
-                    pose.position.x,
-                    pose.position.y,
-                    yaw_from_quaternion(q.x, q.y, q.z, q.w),
+            try:
+                stamp = wire.read_stamp(raw)
+            except Exception:
+                continue
+            try:
+                if kind == "actual":
+                    pose = wire.decode_odometry(raw)[1]
+                    actual[robot][stamp] = (pose.x, pose.y, pose.yaw)
+                elif kind == "desired":
+                    desired[robot][stamp] = wire.decode_reference(raw)[1]
+                elif kind == "torque":
+                    torque[robot][stamp] = wire.decode_torque_command(raw)[1]
+                else:
+                    w = wire.decode_joint_state(raw)[1]
+                    speed[robot][stamp] = (w.speed_r, w.speed_l)
+            except wire.WireError:
+                table = {"actual": actual, "desired": desired, "torque": torque, "speed": speed}
+                table[kind][robot][stamp] = (
+                    _NAN3 if kind == "actual" else None if kind == "desired" else _NAN2
                 )
-            elif kind == "desired":
-                desired[robot][stamp] = _desired(msg)
-            elif kind == "torque":
-                torque[robot][stamp] = _pair_or_nan(torques_from_command, msg)
-            else:
-                speed[robot][stamp] = _pair_or_nan(_speeds, msg)
 
     runs: dict[str, RobotRun] = {}
     for robot in robots:
-        stamps = sorted(actual[robot].keys() & desired[robot].keys())
+        common = actual[robot].keys() & desired[robot].keys()
+        if common and len(common) >= len(actual[robot]) // 2:
+            stamps = sorted(common)
+            des = [_slot_pose(desired[robot][s], s, s) for s in stamps]
+        else:
+            stamps, des = _as_of(actual[robot], desired[robot])
         act = np.array([actual[robot][s] for s in stamps], dtype=float).reshape(-1, 3)
-        des = np.array([desired[robot][s] for s in stamps], dtype=float).reshape(-1, 3)
+        des_array = np.array(des, dtype=float).reshape(-1, 3)
         stamp_array = np.array(stamps, dtype=np.int64)
         runs[robot] = RobotRun(
             name=robot,
@@ -403,23 +420,36 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
             x=act[:, 0],
             y=act[:, 1],
             yaw=act[:, 2],
-            xd=des[:, 0],
-            yd=des[:, 1],
-            thetad=des[:, 2],
+            xd=des_array[:, 0],
+            yd=des_array[:, 1],
+            thetad=des_array[:, 2],
             torque=_aligned(torque.get(robot), stamps),
             wheel_speed=_aligned(speed.get(robot), stamps),
         )
     return RunData(path=Path(path), robots=runs)
 
 
-def _desired(msg: Any) -> tuple[float, float, float]:
-    """Return the desired (x, y, theta) of a reference message; NaNs when it has no point."""
-    try:
-        transform = msg.points[0].transforms[0]
-    except IndexError:
-        return (math.nan, math.nan, math.nan)
-    t, q = transform.translation, transform.rotation
-    return (t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+def _slot_pose(ref: SlotReference | None, ref_stamp: int, at: int) -> tuple[float, float, float]:
+    """The slot's (x, y, theta) at stamp ``at``, moved forward from ``ref_stamp`` to first order."""
+    if ref is None:
+        return _NAN3
+    dt = (at - ref_stamp) * 1e-9
+    return (ref.x + ref.vx * dt, ref.y + ref.vy * dt, ref.theta + ref.omega * dt)
+
+
+def _as_of(
+    actual: dict[int, tuple[float, float, float]], desired: dict[int, SlotReference | None]
+) -> tuple[list[int], list[tuple[float, float, float]]]:
+    """Pair each ground-truth stamp with the latest reference at or before it."""
+    ref_stamps = sorted(desired)
+    stamps, des = [], []
+    for s in sorted(actual):
+        i = bisect.bisect_right(ref_stamps, s) - 1
+        if i < 0:
+            continue
+        stamps.append(s)
+        des.append(_slot_pose(desired[ref_stamps[i]], ref_stamps[i], s))
+    return stamps, des
 
 
 def _aligned(values: dict[int, tuple[float, float]] | None, stamps: list[int]) -> FloatArray | None:

@@ -33,13 +33,15 @@ def _overrides(args: argparse.Namespace) -> dict:
     """Parameter overrides from --duration and -p NAME:=VALUE (values read as YAML)."""
     import yaml
 
+    from ..settings import parse_yaml
+
     out: dict = {}
     for item in args.param:
         name, sep, text = item.partition(":=")
         if not sep or not name:
             raise CliError(f"-p {item!r}: expected NAME:=VALUE")
         try:
-            out[name] = yaml.safe_load(text)
+            out[name] = parse_yaml(text)
         except yaml.YAMLError:
             raise CliError(f"-p {item!r}: the value is not a YAML scalar or list") from None
     if getattr(args, "duration", None) is not None:
@@ -182,6 +184,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"ddmr-formation {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

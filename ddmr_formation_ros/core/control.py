@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError
+from .errors import ParameterError, check_number
 from .robot import RobotParams
 from .types import Pose2D, SlotReference, WheelState
 
@@ -46,19 +46,14 @@ class ControllerGains:
     damper: float = 0.0
 
     def __post_init__(self) -> None:
-        def check(name: str, value: float, strict: bool) -> None:
-            ok = math.isfinite(value) and (value > 0 if strict else value >= 0)
-            if not ok:
-                raise ParameterError(
-                    f"controller.{name}", f"must be a finite number {'>' if strict else '>='} 0, "
-                    f"got {value!r}"
-                )
-
-        check("control_point", self.control_point, True)
-        check("outer_gain", self.outer_gain[0], True)
-        check("outer_gain", self.outer_gain[1], True)
+        check_number("controller.control_point", self.control_point, 0.0, strict=True)
+        gain = self.outer_gain
+        if not (isinstance(gain, (tuple, list)) and len(gain) == 2):
+            raise ParameterError("controller.outer_gain", f"must be two numbers, got {gain!r}")
+        for value in gain:
+            check_number("controller.outer_gain", value, 0.0, strict=True)
         for name in ("kp", "kd", "spring", "damper"):
-            check(name, getattr(self, name), False)
+            check_number(f"controller.{name}", getattr(self, name), 0.0)
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from . import jet as J
-from .errors import ParameterError
+from .errors import ParameterError, check_number
 from .jet import Jet
 from .trajectory import Trajectory
 from .types import SlotReference
@@ -35,12 +35,12 @@ def shape_offsets(shape: str, n: int, size: float) -> Offsets:
     * ``line``: a column behind the leader, spacing size.
     * ``wedge``: a V opening backwards, followers alternating left and right, spacing size.
     * ``diamond``: leader in front, two robots at (-size, +-size), one at (-2 size, 0); more
-      robots continue as further diamonds behind.
+      robots continue as further diamonds behind, each block of 4 shifted back by 3 size (the
+      next front is one size behind the previous tail, so all slots are distinct).
     """
     if n < 1:
         raise ParameterError("formation.robots", "needs at least one robot")
-    if not (math.isfinite(size) and size > 0):
-        raise ParameterError("formation.size", f"must be a finite number > 0, got {size!r}")
+    size = check_number("formation.size", size, 0.0, strict=True)
     if shape in ("triangle", "wedge"):
         out = [(0.0, 0.0)]
         for i in range(1, n):
@@ -56,7 +56,7 @@ def shape_offsets(shape: str, n: int, size: float) -> Offsets:
         for i in range(n):
             block, j = divmod(i, 4)
             px, py = pattern[j]
-            out.append((size * (px - 2.0 * block), size * py))
+            out.append((size * (px - 3.0 * block), size * py))
         return out
     if shape == "polygon":
         return [
@@ -112,19 +112,21 @@ class Formation:
                     label, f"needs {len(self.robots)} offsets (one per robot), got {len(offs)}"
                 )
             for ox, oy in offs:
-                if not (math.isfinite(ox) and math.isfinite(oy)):
-                    raise ParameterError(label, f"offsets must be finite, got ({ox}, {oy})")
+                check_number(label, ox)
+                check_number(label, oy)
         if self.target is not None and not self.morph_duration > 0:
             raise ParameterError("formation.morph_duration", "must be > 0 when morphing")
 
     def offset_jets(self, s: Jet) -> list[tuple[Jet, Jet]]:
         """Each robot's offset (m) as jets of the structure time."""
         if self.target is None:
-            return [(Jet.constant(ox, s.order), Jet.constant(oy, s.order)) for ox, oy in self.offsets]
+            return [
+                (Jet.constant(ox, s.order), Jet.constant(oy, s.order)) for ox, oy in self.offsets
+            ]
         w = _smoothstep((s - self.morph_start) / self.morph_duration)
         return [
             (ax + (bx - ax) * w, ay + (by - ay) * w)
-            for (ax, ay), (bx, by) in zip(self.offsets, self.target)
+            for (ax, ay), (bx, by) in zip(self.offsets, self.target, strict=True)
         ]
 
     def desired_distances(self, s: float) -> list[tuple[int, int, float]]:
@@ -168,8 +170,7 @@ class VirtualStructure:
         period: float,
         feedback_gain: float = 0.0,
     ) -> None:
-        if not (math.isfinite(feedback_gain) and feedback_gain >= 0):
-            raise ParameterError("formation.feedback_gain", f"must be >= 0, got {feedback_gain!r}")
+        check_number("formation.feedback_gain", feedback_gain, 0.0)
         self.trajectory = trajectory
         self.formation = formation
         self.period = period
@@ -206,12 +207,17 @@ class VirtualStructure:
         """The structure's heading psi at s = 0 (rad): every robot starts with it."""
         return self._slots(0.0, 1.0)[0].psi
 
-    def step(self, positions: Sequence[tuple[float, float]]) -> tuple[StructureState, list[SlotReference]]:
+    def step(
+        self, positions: Sequence[tuple[float, float]], dt: float | None = None
+    ) -> tuple[StructureState, list[SlotReference]]:
         """References for the current step from the robots' true positions (m), then advance.
 
         The formation error E is measured against the slots at the current s; ds/dt for this
         step is 1 / (1 + K_F E) and is held over the period (s' is piecewise constant, so the
         published slot accelerations leave out the tiny s'' term).
+
+        ``dt`` (s) is the time to the next step: the control period by default (then, without
+        feedback, s = k D exactly); real-time mode passes the wall time actually elapsed.
         """
         if len(positions) != len(self.formation.robots):
             raise ValueError(
@@ -220,12 +226,16 @@ class VirtualStructure:
         rate = 1.0
         if self.feedback_gain > 0.0:
             _, slots = self._slots(self.s, 1.0)
-            err = sum(math.hypot(p[0] - r.x, p[1] - r.y) for p, r in zip(positions, slots))
+            err = sum(
+                math.hypot(p[0] - r.x, p[1] - r.y) for p, r in zip(positions, slots, strict=True)
+            )
             rate = 1.0 / (1.0 + self.feedback_gain * err)
         state, refs = self._slots(self.s, rate)
         self.rate = rate
         self.step_index += 1
-        if self.feedback_gain > 0.0:
+        if dt is not None:
+            self.s += dt * rate
+        elif self.feedback_gain > 0.0:
             self.s += self.period * rate
         else:
             self.s = self.step_index * self.period

@@ -15,6 +15,11 @@ from collections.abc import Sequence
 Number = float | int
 
 
+def _check_order(order: int) -> None:
+    if isinstance(order, bool) or not isinstance(order, int) or order < 0:
+        raise ValueError(f"Jet order must be a non-negative integer, got {order!r}")
+
+
 class Jet:
     """Taylor coefficients [f, f', f''/2, f'''/6, ...] of a scalar function at one instant."""
 
@@ -26,12 +31,14 @@ class Jet:
     # -- construction -----------------------------------------------------------------------
     @classmethod
     def variable(cls, value: float, rate: float = 1.0, order: int = 4) -> Jet:
-        """The jet of t -> value + rate * (t - t0)."""
-        return cls([value, rate] + [0.0] * (order - 1))
+        """The jet of t -> value + rate * (t - t0), up to the given order (>= 0)."""
+        _check_order(order)
+        return cls(([value, rate] + [0.0] * (order - 1))[: order + 1])
 
     @classmethod
     def constant(cls, value: float, order: int = 4) -> Jet:
-        """The jet of a constant."""
+        """The jet of a constant, up to the given order (>= 0)."""
+        _check_order(order)
         return cls([value] + [0.0] * order)
 
     @property
@@ -56,24 +63,23 @@ class Jet:
         return Jet(self.c[: order + 1])
 
     # -- arithmetic ---------------------------------------------------------------------------
-    def _lift(self, other: Jet | Number) -> list[float]:
-        if isinstance(other, Jet):
-            return other.c
-        return [float(other)] + [0.0] * (len(self.c) - 1)
+    def _lift(self, other: Jet | Number) -> tuple[list[float], list[float]]:
+        """Coefficients of self and other, cut to the shorter (a number is a constant jet)."""
+        if not isinstance(other, Jet):
+            return self.c, [float(other)] + [0.0] * (len(self.c) - 1)
+        n = min(len(self.c), len(other.c))
+        return self.c[:n], other.c[:n]
 
     def __add__(self, other: Jet | Number) -> Jet:
-        o = self._lift(other)
-        return Jet([a + b for a, b in zip(self.c, o)])
+        return Jet([a + b for a, b in zip(*self._lift(other), strict=True)])
 
     __radd__ = __add__
 
     def __sub__(self, other: Jet | Number) -> Jet:
-        o = self._lift(other)
-        return Jet([a - b for a, b in zip(self.c, o)])
+        return Jet([a - b for a, b in zip(*self._lift(other), strict=True)])
 
     def __rsub__(self, other: Jet | Number) -> Jet:
-        o = self._lift(other)
-        return Jet([b - a for a, b in zip(self.c, o)])
+        return Jet([b - a for a, b in zip(*self._lift(other), strict=True)])
 
     def __neg__(self) -> Jet:
         return Jet([-a for a in self.c])

@@ -24,8 +24,8 @@ class RobotMetrics:
         mse_x, mse_y: mean of e_x^2, e_y^2 (m^2).
         rmse: sqrt(mean(e_x^2 + e_y^2)) (m).
         max_abs_error: max |e| = max sqrt(e_x^2 + e_y^2) (m).
-        settling_time: first time after which |e| stays under SETTLING_BAND (s); None if the
-            last sample is outside the band.
+        settling_time: first time after which |e| stays under SETTLING_BAND (s, counted from
+            the first sample); None if the last sample is outside the band.
         rms_heading_error, max_heading_error: of wrap(theta_d - theta) (rad).
         samples: number of samples K.
     """
@@ -111,7 +111,7 @@ def robot_metrics(
         mse_y=float(np.mean(ey * ey)),
         rmse=float(np.sqrt(np.mean(ex * ex + ey * ey))),
         max_abs_error=float(np.max(e)),
-        settling_time=settling_time(t, e),
+        settling_time=settling_time(t - t[0], e) if t.size else None,
         rms_heading_error=float(np.sqrt(np.mean(eh * eh))),
         max_heading_error=float(np.max(eh)),
         samples=int(t.size),

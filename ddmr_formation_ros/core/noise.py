@@ -7,12 +7,11 @@ noisy. Wheel angles (encoders) are exact; wheel speeds, position and heading are
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, check_number
 from .robot import RobotParams, body_velocity
 from .types import Pose2D, WheelState
 
@@ -28,9 +27,7 @@ class NoiseSettings:
 
     def __post_init__(self) -> None:
         for name in ("position_stddev", "heading_stddev", "wheel_speed_stddev"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(f"noise.{name}", f"must be a finite number >= 0, got {value!r}")
+            check_number(f"noise.{name}", getattr(self, name), 0.0)
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ParameterError("noise.seed", f"must be an integer >= 0, got {self.seed!r}")
 

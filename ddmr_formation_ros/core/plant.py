@@ -1,20 +1,37 @@
 """The plant: one robot's dynamics integrated under a zero-order-hold torque.
 
-``Plant.advance(tau_r, tau_l, t, dt)`` holds the commanded wheel torques over [t, t + dt] and
-integrates the dynamics and kinematics of shared/MODEL.md section 1 with fixed-step RK4
-substeps. Friction tau_d = c_cu sgn(eta) + c_v eta is handled so that the discontinuity of sgn
-at eta = 0 never makes a wheel chatter:
+``Plant.advance(tau_r, tau_l, t, dt)`` holds the commanded wheel torques (N m) over [t, t + dt]
+(s) and integrates the dynamics and kinematics of shared/MODEL.md section 1 with fixed-step
+classical RK4 substeps (ceil(dt / substep) equal ones). Friction tau_d = c_cu sgn(eta) + c_v eta
+(N m) is handled so that the discontinuity of sgn at eta = 0 never makes a wheel chatter and
+never adds kinetic energy:
 
-* over one substep the friction "mode" of each wheel is frozen: moving forward, moving
-  backward, or stuck (held at rest by static friction);
-* a wheel at rest stays stuck while the torque it would need to stay at rest is within
-  +-c_cu (the stuck wheel's constraint force is solved with the other wheel's motion);
-  otherwise it breaks free in the direction it is pushed;
-* a wheel whose speed changes sign during a substep while Coulomb friction acts is stopped
-  exactly at rest at the end of that substep (the stop event is resolved to one substep).
+* Modes. Over an RK4 step the friction "mode" of each wheel is frozen: sliding forward (friction
+  sign +1), sliding backward (-1), or stuck (held at rest by static friction; its acceleration
+  is 0 and its constraint torque absorbs the coupling Mbar_12, so the other wheel accelerates
+  with Mbar_11 alone). A moving wheel slides in the direction it moves.
+* At rest. The modes of the wheels at rest are chosen at the start of each step by solving the
+  two-wheel complementarity problem exactly: with F = tau - c_v eta - Vbar eta, a wheel is stuck
+  if the torque that holds it (given the other wheel's motion) is within +-c_cu, and slides with
+  sign s only if its acceleration from the coupled Mbar a = F - c_cu s has that sign. When both
+  wheels are at rest the combinations are tried in turn (both stuck; one sliding, the one most
+  over the threshold first, the other stuck; both sliding, four sign pairs); since Mbar is
+  positive definite exactly one is consistent. A wheel needing less than c_cu stays exactly at
+  rest, so a robot at rest with no torque (or torques within +-c_cu) stays exactly at rest.
+* Stop events. If a moving wheel's speed reaches zero within a substep, the substep is split at
+  the event: the crossing time is found on the RK4 step by regula falsi (Illinois), the state is
+  integrated to it, the wheel is brought exactly to rest by a friction impulse on that wheel
+  alone (the other wheel's speed changes by Mbar_12 / Mbar_11 times the tiny residual speed;
+  this never adds kinetic energy), the modes are re-solved at rest (stuck, or breaking free the
+  other way) and the rest of the substep is integrated with them. So friction never acts past
+  the stop and a stopping wheel never runs backwards.
+* Cost. Without Coulomb friction, or while both wheels keep their signs, a substep is one plain
+  RK4 step plus two sign comparisons; event handling runs only in the substep where a wheel
+  stops (about 4 derivative evaluations per regula-falsi iteration, a few iterations).
 
-A robot at rest with friction and no torque therefore stays exactly at rest, and nothing
-is ever NaN for finite input. Without Coulomb friction the model is smooth and plain RK4.
+Nothing is ever NaN for finite input. The only approximation beyond RK4 is that a mode is frozen
+over a step: a wheel that breaks free from rest and would reverse within the same substep is
+stopped at its end (also by the energy-safe impulse).
 """
 
 from __future__ import annotations
@@ -22,7 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError
+from .errors import ParameterError, check_number
 from .robot import RobotParams, body_velocity
 from .types import Pose2D, WheelState
 
@@ -76,9 +93,8 @@ class Push:
     def __post_init__(self) -> None:
         _check_nonnegative("push.start", self.start)
         _check_nonnegative("push.duration", self.duration)
-        for name, value in (("push.torque", self.torque_r), ("push.torque", self.torque_l)):
-            if not math.isfinite(value):
-                raise ParameterError(name, f"must be finite, got {value!r}")
+        check_number("push.torque", self.torque_r)
+        check_number("push.torque", self.torque_l)
 
     def torque(self, t: float) -> tuple[float, float]:
         """Push torque (N m) at time t (s)."""
@@ -88,15 +104,16 @@ class Push:
 
 
 def _check_nonnegative(name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(name, f"must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ParameterError(name, f"must be finite, got {value!r}")
-    if value < 0:
-        raise ParameterError(name, f"must be >= 0, got {value!r}")
+    check_number(name, value, 0.0)
 
 
 _FREE, _STUCK = 0, 1
+_STATE = range(7)  # indices of (x, y, theta, angle_r, angle_l, speed_r, speed_l)
+
+
+def _sign(x: float) -> float:
+    """+1.0 for x > 0, else -1.0 (a friction sign; callers decide what x == 0 means)."""
+    return 1.0 if x > 0 else -1.0
 
 
 class Plant:
@@ -184,39 +201,53 @@ class Plant:
 
     # -- integration ----------------------------------------------------------------------
     def _modes(self, s: list[float], tr: float, tl: float) -> tuple[float, float, int, int]:
-        """Friction signs and stuck flags of the two wheels for the next substep."""
+        """Friction signs (-1, 0, +1) and stuck flags of the two wheels for the next segment.
+
+        A moving wheel keeps the sign of its speed. The wheels at rest are a tiny
+        complementarity problem: each is either stuck (zero acceleration, and the friction
+        torque that holds it is within +-c_cu) or slides with friction sign s_i and an
+        acceleration of that same sign, a_i s_i > 0, where the accelerations solve the coupled
+        Mbar a = F - c_cu s with the stuck wheels held. Mbar is positive definite, so exactly
+        one combination is consistent; it is found by enumeration, the stuck ones first.
+        """
         c = self.friction.coulomb
         wr, wl = s[5], s[6]
         sr = 1.0 if wr > 0 else (-1.0 if wr < 0 else 0.0)
         sl = 1.0 if wl > 0 else (-1.0 if wl < 0 else 0.0)
         if c <= 0.0 or (wr != 0.0 and wl != 0.0):
             return sr, sl, _FREE, _FREE
-        stuck_r, stuck_l = wr == 0.0, wl == 0.0
-        # Generalized forces other than Coulomb friction, R = tau - c_v eta - Vbar eta.
-        rr, rl = self._forces(s, tr, tl)
-        for _ in range(2):
-            # Accelerations of the free wheels with the stuck ones held at zero speed, and the
-            # friction each stuck wheel then needs to stay at rest.
-            if stuck_r and stuck_l:
-                need_r, need_l = rr, rl
-            elif stuck_r:
-                al = (rl - c * sl) / self._m11
-                need_r, need_l = rr - self._m12 * al, 0.0
-            elif stuck_l:
-                ar = (rr - c * sr) / self._m11
-                need_r, need_l = 0.0, rl - self._m12 * ar
-            else:
-                break
-            changed = False
-            if stuck_r and abs(need_r) > c:
-                stuck_r, sr, changed = False, math.copysign(1.0, need_r), True
-            if stuck_l and abs(need_l) > c:
-                stuck_l, sl, changed = False, math.copysign(1.0, need_l), True
-            if not changed:
-                break
-        return sr, sl, int(stuck_r), int(stuck_l)
+        m11, m12 = self._m11, self._m12
+        # Generalized forces other than Coulomb friction, F = tau - c_v eta - Vbar eta (N m).
+        fr, fl = self._forces(s, tr, tl)
+        if wl != 0.0:  # only the right wheel at rest: hold it, the left one accelerates
+            need = fr - m12 * (fl - c * sl) / m11
+            return (0.0, sl, _STUCK, _FREE) if abs(need) <= c else (_sign(need), sl, _FREE, _FREE)
+        if wr != 0.0:  # only the left wheel at rest
+            need = fl - m12 * (fr - c * sr) / m11
+            return (sr, 0.0, _FREE, _STUCK) if abs(need) <= c else (sr, _sign(need), _FREE, _FREE)
+        # Both at rest: both held, then one sliding (the one most over the threshold first)
+        # with the other held, then both sliding.
+        if abs(fr) <= c and abs(fl) <= c:
+            return 0.0, 0.0, _STUCK, _STUCK
+        right_first = abs(fr) >= abs(fl)
+        for right in (right_first, not right_first):
+            f_slide, f_held = (fr, fl) if right else (fl, fr)
+            if abs(f_slide) <= c:
+                continue
+            sign = _sign(f_slide)
+            if abs(f_held - m12 * (f_slide - c * sign) / m11) <= c:
+                return (sign, 0.0, _FREE, _STUCK) if right else (0.0, sign, _STUCK, _FREE)
+        pr, pl = _sign(fr), _sign(fl)  # the likely signs first: each wheel's own push
+        for sr, sl in ((pr, pl), (pr, -pl), (-pr, pl), (-pr, -pl)):
+            gr, gl = fr - c * sr, fl - c * sl
+            ar = self._i11 * gr + self._i12 * gl
+            al = self._i12 * gr + self._i11 * gl
+            if ar * sr > 0.0 and al * sl > 0.0:
+                return sr, sl, _FREE, _FREE
+        return 0.0, 0.0, _STUCK, _STUCK  # unreachable in exact arithmetic; holding is safe
 
     def _forces(self, s: list[float], tr: float, tl: float) -> tuple[float, float]:
+        """Wheel forces other than Coulomb friction, tau - c_v eta - Vbar eta (N m)."""
         wr, wl = s[5], s[6]
         om = 0.5 * self._r * (wr - wl) / self._b
         cv = self.friction.viscous
@@ -226,6 +257,7 @@ class Plant:
     def _deriv(
         self, s: list[float], tr: float, tl: float, modes: tuple[float, float, int, int]
     ) -> tuple[float, ...]:
+        """State derivative under frozen friction modes (SI units of the state per second)."""
         sr, sl, stuck_r, stuck_l = modes
         th, wr, wl = s[2], s[5], s[6]
         r = self._r
@@ -237,36 +269,130 @@ class Plant:
         fr = tr - c * sr - cv * wr - k * wl
         fl = tl - c * sl - cv * wl + k * wr
         if stuck_r or stuck_l:
+            # A held wheel's constraint torque absorbs the coupling: the other sees Mbar_11.
             ar = 0.0 if stuck_r else fr / self._m11
             al = 0.0 if stuck_l else fl / self._m11
-            if stuck_r and stuck_l:
-                ar = al = 0.0
         else:
             ar = self._i11 * fr + self._i12 * fl
             al = self._i12 * fr + self._i11 * fl
         return (v * math.cos(th), v * math.sin(th), om, wr, wl, ar, al)
 
+    def _rk4(
+        self, s: list[float], tr: float, tl: float, h: float,
+        modes: tuple[float, float, int, int],
+    ) -> list[float]:
+        """One classical RK4 step of length h (s) from s under frozen friction modes.
+
+        Indexing over the 7 state entries is faster here than zip (the hot loop).
+        """
+        hh = 0.5 * h
+        k1 = self._deriv(s, tr, tl, modes)
+        k2 = self._deriv([s[i] + hh * k1[i] for i in _STATE], tr, tl, modes)
+        k3 = self._deriv([s[i] + hh * k2[i] for i in _STATE], tr, tl, modes)
+        k4 = self._deriv([s[i] + h * k3[i] for i in _STATE], tr, tl, modes)
+        h6 = h / 6.0
+        return [s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in _STATE]
+
     def _substep(self, tr: float, tl: float, h: float) -> None:
+        """Advance the state by one substep h (s) under the wheel torques tr, tl (N m)."""
         s = self._s
         modes = self._modes(s, tr, tl)
-        k1 = self._deriv(s, tr, tl, modes)
-        s2 = [a + 0.5 * h * d for a, d in zip(s, k1)]
-        k2 = self._deriv(s2, tr, tl, modes)
-        s3 = [a + 0.5 * h * d for a, d in zip(s, k2)]
-        k3 = self._deriv(s3, tr, tl, modes)
-        s4 = [a + h * d for a, d in zip(s, k3)]
-        k4 = self._deriv(s4, tr, tl, modes)
-        h6 = h / 6.0
-        new = [
-            a + h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-            for a, d1, d2, d3, d4 in zip(s, k1, k2, k3, k4)
-        ]
+        new = self._rk4(s, tr, tl, h, modes)
         if self.friction.coulomb > 0.0:
-            sr, sl, stuck_r, stuck_l = modes
-            # Stop a wheel whose speed crossed zero under Coulomb friction, and keep a stuck
-            # wheel exactly at rest.
-            if stuck_r or (sr != 0.0 and new[5] * sr <= 0.0):
-                new[5] = 0.0
-            if stuck_l or (sl != 0.0 and new[6] * sl <= 0.0):
-                new[6] = 0.0
+            sr, sl = modes[0], modes[1]
+            # The common case (signs kept) costs these two comparisons and nothing more.
+            if (sr != 0.0 and new[5] * sr <= 0.0) or (sl != 0.0 and new[6] * sl <= 0.0):
+                new = self._resolve_stops(s, tr, tl, h, modes, new)
         self._s = new
+
+    def _resolve_stops(
+        self, s: list[float], tr: float, tl: float, h: float,
+        modes: tuple[float, float, int, int], new: list[float],
+    ) -> list[float]:
+        """Split a substep of h (s) at the stop events of wheels that reach rest within it.
+
+        ``new`` is the RK4 step over the whole substep, in which a moving wheel's speed
+        crossed zero. Repeatedly: find the earliest crossing time, integrate to it, stop that
+        wheel by a friction impulse (which never adds kinetic energy), re-solve the modes at
+        rest and integrate the rest of the substep with them.
+        """
+        cur, left, end = s, h, new
+        for _ in range(4):  # each event stops a moving wheel: two suffice but for round-off
+            first = None
+            for i, sign in ((5, modes[0]), (6, modes[1])):
+                if cur[i] != 0.0 and end[i] * sign <= 0.0:
+                    tau, at = self._stop_time(cur, tr, tl, left, modes, i, end)
+                    if first is None or tau < first[0]:
+                        first = (tau, at, i)
+            if first is None:
+                break
+            tau, at, i = first
+            cur = self._stop_wheel(at, i, modes)
+            left -= tau
+            modes = self._modes(cur, tr, tl)
+            if left <= 0.0:
+                return cur
+            end = self._rk4(cur, tr, tl, left, modes)
+        # A wheel that broke free from rest and came back past zero within the same segment
+        # (its mode was inconsistent over the segment; rare): stop it at the end.
+        bad_r = modes[0] != 0.0 and end[5] * modes[0] <= 0.0
+        bad_l = modes[1] != 0.0 and end[6] * modes[1] <= 0.0
+        if bad_r and bad_l:
+            end[5] = end[6] = 0.0
+        elif bad_r or bad_l:
+            end = self._stop_wheel(end, 5 if bad_r else 6, modes)
+        return end
+
+    def _stop_time(
+        self, s: list[float], tr: float, tl: float, h: float,
+        modes: tuple[float, float, int, int], i: int, end: list[float],
+    ) -> tuple[float, list[float]]:
+        """Time tau (s) within (0, h] at which wheel i (state index 5 or 6) reaches rest.
+
+        The RK4 step of length tau from s is a smooth function of tau; its zero in wheel i's
+        speed is bracketed by 0 and h and found by the Illinois variant of regula falsi.
+        Returns tau and the state there, on the near side (speed of the original sign or 0).
+        """
+        sign = modes[i - 5]
+        lo, g_lo, s_lo = 0.0, s[i] * sign, s
+        hi, g_hi = h, end[i] * sign
+        if g_hi == 0.0:
+            return h, end
+        side = 0
+        for _ in range(60):
+            tau = lo + g_lo * (hi - lo) / (g_lo - g_hi)
+            if not lo < tau < hi:
+                tau = 0.5 * (lo + hi)
+            at = self._rk4(s, tr, tl, tau, modes)
+            g = at[i] * sign
+            if g == 0.0:
+                return tau, at
+            if g > 0.0:
+                lo, g_lo, s_lo = tau, g, at
+                if side == 1:
+                    g_hi *= 0.5
+                side = 1
+            else:
+                hi, g_hi = tau, g
+                if side == -1:
+                    g_lo *= 0.5
+                side = -1
+            if hi - lo <= 1e-15 * h or abs(s_lo[i]) <= 1e-12 * abs(s[i]):
+                break
+        return lo, s_lo
+
+    def _stop_wheel(
+        self, s: list[float], i: int, modes: tuple[float, float, int, int]
+    ) -> list[float]:
+        """State with wheel i (index 5 or 6) brought to rest by a friction impulse on it.
+
+        An impulse p on wheel i alone changes the speeds by Mbar^-1 [p, 0]: the other wheel by
+        (Mbar_12 / Mbar_11) times the residual speed (rad/s) of wheel i, unless that wheel is
+        held. The kinetic energy changes by -w_i^2 / (2 (Mbar^-1)_ii) <= 0: never a gain.
+        """
+        out = list(s)
+        j = 11 - i
+        if not modes[j - 3]:  # the other wheel is not held
+            out[j] += self._m12 / self._m11 * out[i]
+        out[i] = 0.0
+        return out

@@ -74,7 +74,7 @@ class RobotParams:
 
     @property
     def coriolis_coefficient(self) -> float:
-        """c such that Vbar = [[0, c thetadot], [-c thetadot, 0]]: c = r^2 m_c d / (2 b) (kg m^2)."""
+        """c with Vbar = [[0, c thetadot], [-c thetadot, 0]]: c = r^2 m_c d / (2 b) (kg m^2)."""
         return self.wheel_radius**2 * self.body_mass * self.com_offset / (2.0 * self.half_axle)
 
     @property

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from .control import ControlOutput, CtcController
 from .formation import StructureState, VirtualStructure
@@ -63,6 +64,23 @@ class TeamStep:
     commands: tuple[ControlOutput, ...]
 
 
+class Link(Protocol):
+    """What carrying a value in a message does to it (the graph's encode then decode).
+
+    Orientations travel as quaternions, so a yaw comes back rounded in its last bits; a
+    simulation that must equal the graph number for number passes values through the same
+    round trip before the controller sees them.
+    """
+
+    def pose(self, pose: Pose2D) -> Pose2D:
+        """An odometry pose as the receiver decodes it."""
+        ...
+
+    def reference(self, ref: SlotReference) -> SlotReference:
+        """A slot reference as the receiver decodes it."""
+        ...
+
+
 class TeamStepper:
     """Runs robots, planner and controllers in the lockstep order.
 
@@ -72,6 +90,7 @@ class TeamStepper:
         controllers: one controller per robot, same order.
         period: control period D (s).
         steps: N; the run has steps k = 0..N.
+        link: optional message round trip applied to what the controllers receive.
     """
 
     def __init__(
@@ -81,6 +100,7 @@ class TeamStepper:
         controllers: Sequence[CtcController],
         period: float,
         steps: int,
+        link: Link | None = None,
     ) -> None:
         if not (len(units) == len(controllers) == len(planner.formation.robots)):
             raise ValueError("need one unit and one controller per robot of the formation")
@@ -89,6 +109,7 @@ class TeamStepper:
         self.controllers = list(controllers)
         self.period = period
         self.steps = steps
+        self.link = link
         self.k = 0
 
     def step(self) -> TeamStep:
@@ -98,12 +119,18 @@ class TeamStepper:
             raise StopIteration
         t = k * self.period
         samples = tuple(u.sample() for u in self.units)
-        structure, refs = self.planner.step([(s.ground_truth.x, s.ground_truth.y) for s in samples])
+        structure, refs = self.planner.step(
+            [(s.ground_truth.x, s.ground_truth.y) for s in samples]
+        )
+        link = self.link
         cmds = tuple(
-            c.compute(ref, s.odom, s.wheels) for c, ref, s in zip(self.controllers, refs, samples)
+            c.compute(link.reference(ref), link.pose(s.odom), s.wheels)
+            if link is not None
+            else c.compute(ref, s.odom, s.wheels)
+            for c, ref, s in zip(self.controllers, refs, samples, strict=True)
         )
         if k < self.steps:
-            for u, cmd in zip(self.units, cmds):
+            for u, cmd in zip(self.units, cmds, strict=True):
                 u.apply(cmd.tau_r, cmd.tau_l, t, self.period)
         self.k = k + 1
         return TeamStep(k, t, samples, structure, tuple(refs), cmds)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from . import jet as J
-from .errors import ParameterError
+from .errors import ParameterError, check_number
 from .jet import Jet
 
 
@@ -27,19 +27,15 @@ class Trajectory(Protocol):
 def sample(traj: Trajectory, s: float, order: int = 2) -> list[tuple[float, float]]:
     """[(x, y), (x', y'), ...] at time s up to the given derivative order (SI units)."""
     x, y = traj.position(Jet.variable(s, 1.0, order))
-    return list(zip(x.derivatives(), y.derivatives()))
+    return list(zip(x.derivatives(), y.derivatives(), strict=True))
 
 
 def _positive(name: str, value: float) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ParameterError(name, f"must be a finite number > 0, got {value!r}")
-    return float(value)
+    return check_number(name, value, 0.0, strict=True)
 
 
 def _finite(name: str, value: float) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value)):
-        raise ParameterError(name, f"must be a finite number, got {value!r}")
-    return float(value)
+    return check_number(name, value)
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,7 +92,9 @@ class Lemniscate:
     """Lemniscate of Bernoulli with half-width a (m), one lap every 2 pi time_scale (s).
 
     x = cx + a cos(u) / (1 + sin(u)^2),  y = cy + a sin(u) cos(u) / (1 + sin(u)^2),
-    u = s / time_scale - pi / 2, so that it starts at the crossing point moving along +x/+y.
+    u = s / time_scale - pi / 2, so that it starts at the crossing point (cx, cy) heading
+    -45 degrees (towards +x, -y, velocity a / (2 time_scale) (1, -1)), first round the right
+    (x > cx) lobe counter-clockwise, then the left lobe clockwise.
     """
 
     amplitude: float
@@ -137,6 +135,5 @@ def make_trajectory(
         return Line(speed, heading, *center)
     if kind == "lemniscate":
         return Lemniscate(amplitude[0], time_scale[0], *center)
-    raise ParameterError(
-        "trajectory.type", f"unknown trajectory {kind!r}; choose one of {', '.join(TRAJECTORY_TYPES)}"
-    )
+    choices = ", ".join(TRAJECTORY_TYPES)
+    raise ParameterError("trajectory.type", f"unknown trajectory {kind!r}; choose one of {choices}")

@@ -26,6 +26,7 @@ from .graph import graph_nodes
 from .supervisor import Child, Supervisor
 
 EXIT_OK, EXIT_NODE_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+_TIME_KEEPERS = ("formation_planner_node", "formation_container")
 PROGRESS_PREFIX = "progress t="
 
 
@@ -118,15 +119,23 @@ def launch(
                 sup.start(spec, params_file)
             workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
             recorders = [c for c in sup.children if c.spec.executable == "bag_recorder_node"]
+            # Lockstep: every worker ends by itself. Real time: the process of the planner
+            # (the time keeper) ends the run; the others are then stopped with SIGINT.
+            realtime = settings.scenario.time_mode == "realtime"
+            keepers = [c for c in workers if c.spec.executable in _TIME_KEEPERS] or workers
+            awaited = keepers if realtime else workers
             failed = None
             while True:
                 for c in sup.children:
                     if c.returncode not in (None, 0):
                         failed = c
                         break
-                if failed is not None or all(c.returncode == 0 for c in workers):
+                if failed is not None or all(c.returncode == 0 for c in awaited):
                     break
                 time.sleep(0.05)
+            if failed is None and realtime:
+                sup.stop([c for c in workers if c not in awaited])
+                failed = next((c for c in workers if c.returncode != 0), None)
             progress.done()
             if failed is not None:
                 reason = f"node {failed.spec.label} {failed.describe_exit()}: {failed.last_error()}"

@@ -5,7 +5,8 @@ its description) and validates them with the same loader as ``simulate``; the su
 core object, publishers and subscriptions; callbacks call the core. ``run_node`` is the whole
 ``main()``: init, spin until the node says it is done, clean shutdown, exit status.
 
-Exit status: 0 done, 2 bad parameter or input at start, 3 lockstep timeout, 130 interrupted.
+Exit status: 0 done, 2 bad parameter or input at start, 3 lockstep timeout, 4 the plant's state
+diverged (not finite), 130 interrupted (in real time, being stopped is the normal end: 0).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from rclpy.publisher import Publisher
 from ..core.errors import ParameterError
 from ..settings import PARAMETERS, Settings, settings_from_values
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_OK, EXIT_BAD_INPUT, EXIT_TIMEOUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 
 class NodeStartError(Exception):
@@ -37,10 +38,16 @@ class NodeStartError(Exception):
 class FormationNode(Node):
     """Base of every node of the graph.
 
+    In real time only the time keeper (the planner) ends a run; plants and controllers run
+    until they are stopped (SIGINT, after which they exit 0).
+
     Attributes:
         settings: the validated scenario settings.
         exit_code: None while running; set by ``finish`` or ``fail``.
     """
+
+    keeps_time = False
+    """True for the node whose end is the end of a real-time run (the planner)."""
 
     def __init__(self, name: str, **node_options: Any) -> None:
         super().__init__(name, **node_options)
@@ -247,13 +254,19 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
             if failed:
                 return failed[0].exit_code
             running = [n for n in running if n.exit_code is None]
+            realtime = not nodes[0].lockstep
+            if realtime and any(n.keeps_time for n in nodes) and not any(
+                n.keeps_time for n in running
+            ):
+                running = []  # the time keeper ended the real-time run
         if running:
-            return EXIT_INTERRUPTED
+            return EXIT_OK if not nodes[0].lockstep else EXIT_INTERRUPTED
         for node in nodes:
             node.wait_acknowledged()
         return EXIT_OK
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_INTERRUPTED
+        # Being stopped is how a real-time plant or controller normally ends.
+        return EXIT_OK if nodes and not nodes[0].lockstep else EXIT_INTERRUPTED
     finally:
         if executor is not None:
             executor.shutdown()

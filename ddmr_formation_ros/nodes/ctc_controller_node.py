@@ -7,6 +7,7 @@ wheel_torque_cmd for t_k. Real time: it acts on every reference with the latest 
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
@@ -16,6 +17,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from .. import protocol as proto
 from .. import wire
 from ..conversions import base_link
+from ..core.control import ControlOutput
 from .base import FormationNode, run_node
 
 _INPUTS = (proto.ODOM, proto.JOINT_STATES, proto.REFERENCE)
@@ -42,7 +44,13 @@ class CtcControllerNode(FormationNode):
         )
         self.inputs: dict[int, dict[str, object]] = {}
         self.k = 0
-        self.waiting(self.describe_missing)
+        # Real time: the latest value of each input and when it arrived (monotonic s).
+        self.latest: dict[str, tuple[float, object]] = {}
+        self.stopped = False
+        if self.lockstep:
+            self.waiting(self.describe_missing)
+        else:
+            self.create_timer(s.control_period, self.watchdog)
 
     def describe_missing(self) -> str:
         have = self.inputs.get(self.clock.stamp(self.k), {})
@@ -63,6 +71,11 @@ class CtcControllerNode(FormationNode):
             stamp, value = decode(data)
         except ValueError as exc:
             self.get_logger().error(f"ignored {name}: {exc}")
+            return
+        if not self.lockstep:
+            self.latest[name] = (time.monotonic(), value)
+            if name == proto.REFERENCE:
+                self.act_realtime(stamp)
             return
         expected = self.clock.stamp(self.k)
         if stamp != expected:
@@ -88,6 +101,48 @@ class CtcControllerNode(FormationNode):
             return
         self.k += 1
         self.waiting(self.describe_missing)
+
+
+    # -- real time --------------------------------------------------------------------------
+    def fresh_inputs(self) -> dict[str, object] | None:
+        """The latest inputs if every one is younger than graph.input_timeout, else None."""
+        limit = time.monotonic() - self.settings.graph.input_timeout
+        if len(self.latest) < len(_INPUTS) or any(t < limit for t, _ in self.latest.values()):
+            return None
+        return {name: value for name, (_, value) in self.latest.items()}
+
+    def act_realtime(self, stamp: int) -> None:
+        have = self.fresh_inputs()
+        if have is None:
+            self.safe_stop(stamp)
+            return
+        if self.stopped:
+            self.get_logger().info("inputs are back: control resumes")
+            self.stopped = False
+            self.controller.reset()
+        cmd = self.controller.compute(
+            have[proto.REFERENCE], have[proto.ODOM], have[proto.JOINT_STATES]
+        )
+        self.pub.publish(proto.controller_message(stamp, cmd)[1])
+
+    def watchdog(self) -> None:
+        """Real time: command zero torque while any input is older than graph.input_timeout."""
+        if self.latest and self.fresh_inputs() is None:
+            self.safe_stop(self.get_clock().now().nanoseconds)
+
+    def safe_stop(self, stamp: int) -> None:
+        """Zero wheel torque: the robot coasts to rest under its friction."""
+        if not self.stopped:
+            ages = {n: time.monotonic() - t for n, (t, _) in self.latest.items()}
+            missing = [n for n in _INPUTS if n not in ages or
+                       ages[n] > self.settings.graph.input_timeout]
+            self.get_logger().warning(
+                f"stale inputs {missing} (older than {self.settings.graph.input_timeout:g} s): "
+                "commanding zero torque"
+            )
+            self.stopped = True
+        _, out = proto.controller_message(stamp, ControlOutput(0.0, 0.0, 0.0, 0.0))
+        self.pub.publish(out)
 
 
 def main(args: list[str] | None = None) -> None:

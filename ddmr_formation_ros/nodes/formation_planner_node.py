@@ -8,6 +8,7 @@ It is the graph's time keeper: /clock carries the sim time.
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
@@ -23,6 +24,8 @@ from .base import FormationNode, run_node
 
 class FormationPlannerNode(FormationNode):
     """The virtual structure behind one subscription per robot and the reference publishers."""
+
+    keeps_time = True
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("formation_planner_node", **node_options)
@@ -55,7 +58,13 @@ class FormationPlannerNode(FormationNode):
                 Odometry, proto.robot_topic(r, proto.GROUND_TRUTH),
                 lambda data, r=r: self.on_ground_truth(r, data), qos, raw=True,
             )
-        self.waiting(self.describe_missing)
+        self.latest: dict[str, tuple[float, float]] = {}
+        self.t0: float | None = None
+        self.last_tick = 0.0
+        if self.lockstep:
+            self.waiting(self.describe_missing)
+        else:
+            self.create_timer(s.scenario.control_period, self.realtime_tick)
 
     def describe_missing(self) -> str:
         have = self.truth.get(self.clock.stamp(self.k), {})
@@ -68,8 +77,11 @@ class FormationPlannerNode(FormationNode):
         except ValueError as exc:
             self.get_logger().error(f"ignored /{robot}/{proto.GROUND_TRUTH}: {exc}")
             return
+        if not self.lockstep:
+            self.latest[robot] = (pose.x, pose.y)
+            return
         expected = self.clock.stamp(self.k)
-        if self.lockstep and stamp != expected:
+        if stamp != expected:
             self.get_logger().warning(
                 f"ignored /{robot}/{proto.GROUND_TRUTH} stamped {stamp * 1e-9:.3f} s, "
                 f"expected {expected * 1e-9:.3f} s"
@@ -82,15 +94,33 @@ class FormationPlannerNode(FormationNode):
             actual = [have[r] for r in self.robots]
             self.when_open(lambda: self.publish_step(stamp, actual))
 
-    def publish_step(self, stamp: int, actual: list[tuple[float, float]]) -> None:
-        state, refs = self.structure.step(actual)
+    def realtime_tick(self) -> None:
+        """Move the structure by the wall time elapsed and publish with the latest positions.
+
+        The structure's clock starts when every robot has reported once; references are
+        stamped with the ROS clock (system time).
+        """
+        now = time.monotonic()
+        if self.t0 is None:
+            if len(self.latest) < len(self.robots) or not self.gate_open():
+                return
+            self.t0 = self.last_tick = now
+        dt, self.last_tick = now - self.last_tick, now
+        stamp = self.get_clock().now().nanoseconds
+        self.publish_step(stamp, [self.latest[r] for r in self.robots], dt)
+
+    def publish_step(self, stamp: int, actual: list[tuple[float, float]],
+                     dt: float | None = None) -> None:
+        state, refs = self.structure.step(actual, dt)
         for topic, msg in proto.planner_messages(
             stamp, self.robots, state, refs, actual, self.clock.markers_due(self.k)
         ):
             self.pubs[topic].publish(msg)
+        t = self.clock.stamp(self.k) * 1e-9 if self.lockstep else self.last_tick - self.t0
         if self.k % 100 == 0 or self.k >= self.steps:
-            print(f"progress t={stamp * 1e-9:.3f}", flush=True)
-        if self.k >= self.steps:
+            print(f"progress t={t:.3f}", flush=True)
+        done = self.k >= self.steps if self.lockstep else t >= self.settings.scenario.duration
+        if done:
             self.waiting(None)
             self.finish(list(self.pubs.values()))
             return

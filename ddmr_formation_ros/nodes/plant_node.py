@@ -7,7 +7,9 @@ Real time: every period of the wall clock, integrate with the latest command and
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
@@ -15,7 +17,7 @@ from sensor_msgs.msg import JointState
 
 from .. import protocol as proto
 from .. import wire
-from .base import EXIT_BAD_INPUT, FormationNode, run_node
+from .base import EXIT_BAD_INPUT, EXIT_DIVERGED, FormationNode, run_node
 
 
 class PlantNode(FormationNode):
@@ -42,6 +44,9 @@ class PlantNode(FormationNode):
         self.gate_on(self.pubs[proto.JOINT_STATES], consumers=1)  # the controller
         self.k = 0
         self.latest_command = (0.0, 0.0)
+        self.t = 0.0  # the plant's own sim time (s)
+        self.last_tick: float | None = None
+        self.command_time = -math.inf
         if self.lockstep:
             self.when_open(self.publish_state)
         else:
@@ -67,6 +72,7 @@ class PlantNode(FormationNode):
             return
         if not self.lockstep:
             self.latest_command = tau
+            self.command_time = time.monotonic()
             return
         expected = self.clock.stamp(self.k)
         if stamp != expected:
@@ -80,20 +86,48 @@ class PlantNode(FormationNode):
             self.finish(list(self.pubs.values()))
             return
         self.unit.apply(tau[0], tau[1], self.k * self.period, self.period)
+        if not self.check_finite():
+            return
         self.k += 1
         self.publish_state()
 
+    def check_finite(self) -> bool:
+        """Stop with an error (never publish it) if the state is no longer finite."""
+        if all(map(math.isfinite, self.unit.plant.state.as_tuple())):
+            return True
+        t = self.k * self.period if self.lockstep else self.t
+        self.fail(
+            EXIT_DIVERGED,
+            f"the state of {self.robot} diverged (not finite) at t = {t:.3f} s: "
+            "the controller is unstable for these gains and timing",
+        )
+        return False
+
     # -- real time --------------------------------------------------------------------------
     def realtime_tick(self) -> None:
-        if self.k > self.steps:
-            self.finish(list(self.pubs.values()))
-            return
-        if self.k > 0:
-            self.unit.apply(*self.latest_command, (self.k - 1) * self.period, self.period)
+        """Integrate over the wall time since the last tick with the latest command, publish.
+
+        The elapsed time is measured, not assumed, so the plant's time follows the wall clock
+        even when a tick comes late; stamps are the ROS clock (system time). The plant runs
+        until it is stopped (SIGINT), as a real-time ROS node does.
+        """
+        now = time.monotonic()
+        if self.last_tick is not None:
+            # Like a motor driver's watchdog, a command is held for graph.input_timeout at
+            # most; after that the wheels get zero torque.
+            valid_until = self.command_time + self.settings.graph.input_timeout
+            held = min(now, max(self.last_tick, valid_until)) - self.last_tick
+            if held > 0:
+                self.unit.apply(*self.latest_command, self.t, held)
+            if now - self.last_tick - held > 0:
+                self.unit.apply(0.0, 0.0, self.t + held, now - self.last_tick - held)
+            self.t += now - self.last_tick
+            if not self.check_finite():
+                return
+        self.last_tick = now
         stamp = self.get_clock().now().nanoseconds
         for name, msg in proto.plant_messages(stamp, self.robot, self.unit.sample()):
             self.pubs[name].publish(msg)
-        self.k += 1
 
 
 def main(args: list[str] | None = None) -> None:

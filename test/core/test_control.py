@@ -166,9 +166,6 @@ def test_gains_reject_bad_values(kwargs: dict, name: str) -> None:
     assert f"'{name}'" in str(info.value)
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason=(
-    "core doubt: ControllerGains does not type-check (RobotParams does): a string gain "
-    "raises TypeError from math.isfinite instead of ParameterError naming the parameter"))
 def test_gains_reject_non_numbers() -> None:
     with pytest.raises(ParameterError, match=r"controller\.kp"):
         ControllerGains(kp="900")

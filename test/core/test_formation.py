@@ -108,10 +108,6 @@ def test_shape_offsets_large_n(shape: str, n: int) -> None:
     _check_shape(shape, n)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core bug: shape_offsets('diamond', n >= 5) repeats a slot: robot 4 of the first diamond "
-    "is at (-2 size, 0) and robot 5, the front of the next diamond, also at "
-    "size * (0 - 2 * 1, 0) = (-2 size, 0) (block shift 2 size; should be 3 size or more)"))
 @pytest.mark.parametrize("n", [5, 8])
 def test_diamond_offsets_distinct_for_more_than_four(n: int) -> None:
     _check_shape("diamond", n)

@@ -172,9 +172,5 @@ def test_chain_rule_property(t0: float, a: float, b: float) -> None:
                                  abs=1e-11)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core bug (minor): Jet.variable(value, rate, order=0) returns an order-1 jet "
-    "([value, rate] + [0.0] * -1), so trajectory.sample(traj, s, order=0) returns position "
-    "and velocity instead of the position only"))
 def test_variable_of_order_zero() -> None:
     assert Jet.variable(1.0, 1.0, order=0).order == 0

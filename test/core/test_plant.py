@@ -338,11 +338,6 @@ def test_rk4_converges_at_fourth_order() -> None:
     assert np.max(np.abs(np.array(plant.state.as_tuple())[:5] - ref[:5])) < 1e-11
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core bug: Plant._modes lets both stuck wheels break free at once, each with the sign of "
-    "its own 'need' force computed with the other held; a weakly pushed wheel can then move "
-    "against its friction (here: static friction should hold the right wheel, the plant "
-    "moves it for one substep)"))
 def test_static_friction_holds_weakly_pushed_wheel_when_other_breaks_free() -> None:
     # Right stuck, left free: the right wheel needs 0.15 - m12 * al ~ 0.021 N m < c_cu = 0.1.
     p = RobotParams()
@@ -353,11 +348,6 @@ def test_static_friction_holds_weakly_pushed_wheel_when_other_breaks_free() -> N
     assert s.angle_r == 0.0 and s.speed_r == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core bug: both wheels breaking free at once get friction signs from their own torques, "
-    "not from the coupled accelerations Mbar^-1 F; with strong coupling a wheel accelerates "
-    "against its assumed sign, friction adds energy, and the stop rule then zeroes its "
-    "speed: ~10 % error over one period"))
 def test_break_free_from_rest_with_strong_coupling_matches_reference() -> None:
     p = RobotParams(wheel_radius=0.0625, half_axle=0.25, com_offset=0.0, body_mass=1.0,
                     wheel_mass=0.0, body_inertia=1.0, wheel_inertia=1e-3,
@@ -400,7 +390,7 @@ params = st.builds(
 frictions = st.builds(Friction, coulomb=st.floats(0.0, 0.3), viscous=st.floats(0.0, 0.1))
 states = st.builds(PlantState, finite, finite, st.floats(-10, 10), finite, finite, speeds, speeds)
 maybe_zero_speeds = st.one_of(st.just(0.0), speeds)
-# At most one wheel at rest: both at rest under torque is the xfail case above.
+# At most one wheel at rest: both at rest under torque is tested by the break-free cases above.
 moving = speeds.filter(lambda w: w != 0.0)
 wheel_pairs = st.one_of(
     st.tuples(speeds, moving), st.tuples(moving, speeds), st.tuples(st.just(0.0), moving)
@@ -448,7 +438,7 @@ def test_energy_never_increases_with_viscous_friction(p, wr, wl, viscous) -> Non
        st.one_of(st.just(0.0), st.floats(-40.0, 40.0)), st.floats(0.05, 0.3), st.floats(0.0, 0.1))
 def test_energy_never_increases_with_coulomb_friction(wr, wl, coulomb, viscous) -> None:
     """The paper's robot (coupling 0.14) at up to 1 m/s; for faster or more strongly coupled
-    wheels see the xfail test_stop_event_never_creates_energy."""
+    wheels see test_stop_event_never_creates_energy."""
     p = RobotParams()
     plant = Plant(p, PlantState(0.0, 0.0, 0.0, 0.0, 0.0, wr, wl), Friction(coulomb, viscous))
     e_prev = energy(p, plant.state)
@@ -459,12 +449,6 @@ def test_energy_never_increases_with_coulomb_friction(wr, wl, coulomb, viscous) 
         e_prev = e
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core doubt: the Coulomb stop rule sets a wheel's speed to 0 at the end of the substep in "
-    "which it crossed zero but leaves the other wheel's speed as integrated (friction sign "
-    "frozen past the crossing, no momentum-consistent projection); that can create kinetic "
-    "energy under zero torque: seen with coupled wheels (|Mbar_12|/Mbar_11 0.27 and 0.98) "
-    "and with the paper's robot spinning fast (186 rad/s) under weak Coulomb friction"))
 @pytest.mark.parametrize(
     ("p", "wheel_l", "friction", "min_coupling"),
     [(RobotParams(wheel_radius=0.09375, half_axle=0.0625, com_offset=0.125, body_mass=2.0,
@@ -514,11 +498,6 @@ def test_friction_only_removes_energy(p, wheels, tr, tl, fr) -> None:
     assert energy(p, s1) - energy(p, s0) == pytest.approx(work1, rel=1e-6, abs=scale)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core doubt: in the substep where a wheel stops under Coulomb friction, RK4 runs on with "
-    "the frozen friction sign past the stop and only the speed is reset to 0, so the wheel "
-    "angle (encoder) and the pose step backwards although the wheel never reversed (here "
-    "about -4e-5 rad, -1 um)"))
 def test_stopping_wheel_never_runs_backwards() -> None:
     plant = Plant(RobotParams(), PlantState(speed_r=0.01, speed_l=0.01), FRICTION)
     plant.advance(0.0, 0.0, 0.0, DT)

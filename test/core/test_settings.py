@@ -159,9 +159,6 @@ def test_bad_values_name_the_parameter(values: dict, name: str) -> None:
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError, reason=(
-    "core bug (minor): check_type converts a DOUBLE with float(value); an integer too large "
-    "for a float (a YAML literal with 400 digits) raises OverflowError, not ParameterError"))
 def test_huge_integer_for_a_double() -> None:
     with pytest.raises(ParameterError, match=r"scenario\.duration"):
         settings_from_values({"scenario.duration": 10**400})

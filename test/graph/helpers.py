@@ -1,0 +1,91 @@
+"""Shared helpers of the graph tests: run the CLI, find our processes, compare bags."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ddmr_formation_ros.bag.reader import open_bag
+
+REPO = Path(__file__).resolve().parents[2]
+CLI = [sys.executable, "-m", "ddmr_formation_ros.cli.main"]
+
+
+def unique_config(tmp_path: Path, scenario: str) -> Path:
+    """A copy of a shipped scenario file at a path unique to this test: every process the
+    test starts carries it in its command line, so the test can find them by it."""
+    dst = tmp_path / f"{scenario}-{os.getpid()}-{time.monotonic_ns()}.yaml"
+    shutil.copy(REPO / "config" / f"{scenario}.yaml", dst)
+    return dst
+
+
+def processes_with(marker: str) -> list[tuple[int, str]]:
+    """(pid, command line) of every live process whose command line contains marker."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (entry / "stat").read_text().split(")")[-1].split()[0]
+        except OSError:
+            continue
+        if marker in cmd and state != "Z":
+            out.append((int(entry.name), cmd))
+    return out
+
+
+def kill_all(marker: str) -> None:
+    """Clean-up of last resort: SIGKILL whatever a failed test left behind."""
+    for pid, _ in processes_with(marker):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def wait_gone(marker: str, timeout: float = 10.0) -> list[tuple[int, str]]:
+    """Wait until no process carries marker; returns those still there after timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        left = processes_with(marker)
+        if not left:
+            return []
+        time.sleep(0.1)
+    return processes_with(marker)
+
+
+def run_cli(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    """Run ``ddmr-formation ARGS`` to its end."""
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=REPO, stdin=subprocess.DEVNULL)
+
+
+def payloads(bag: Path) -> dict[tuple[str, int], bytes]:
+    """Every message of a bag keyed by (topic, log time)."""
+    out = {}
+    with open_bag(bag) as b:
+        for topic, _, log_time, raw in b.raw_messages():
+            key = (topic, log_time)
+            assert key not in out, f"two messages on {topic} at {log_time}"
+            out[key] = bytes(raw)
+    return out
+
+
+def assert_consecutive_steps(bag: Path, period_ns: int = 10_000_000) -> int:
+    """Every per-step topic holds the steps 0, 1, ..., n-1 without a gap; returns min n."""
+    stamps: dict[str, list[int]] = {}
+    with open_bag(bag) as b:
+        for topic, _, log_time, _ in b.raw_messages():
+            if topic != "/formation/markers":
+                stamps.setdefault(topic, []).append(log_time)
+    assert stamps, f"{bag} holds no messages"
+    for topic, ts in stamps.items():
+        expected = [k * period_ns for k in range(len(ts))]
+        assert sorted(ts) == expected, f"{topic}: steps missing or repeated"
+    return min(len(ts) for ts in stamps.values())
