@@ -14,7 +14,7 @@ PIP := $(VENV)/bin/pip -q --disable-pip-version-check
 PIP_FILTER := 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
 PYTEST_TIMEOUT ?= 300
 PYTEST_ARGS ?=
-RUN_CMD ?= $(VENV)/bin/ddmr-formation simulate --scenario circle --out runs/circle-$(shell date +%Y%m%d-%H%M%S)
+RUN_CMD ?= $(VENV)/bin/ddmr-formation launch --scenario circle
 
 # Every recipe sees these (ament_index_python finds packages through AMENT_PREFIX_PATH).
 export AMENT_PREFIX_PATH := $(VENV_ABS)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))

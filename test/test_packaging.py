@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -112,3 +113,28 @@ def test_colcon_build_installs_executables_and_config(tmp_path: Path) -> None:
         pytest.skip("config/ holds no yaml file yet; executables checked")
     installed = sorted(p.name for p in (share / PACKAGE / "config").glob("*.yaml"))
     assert installed == wanted
+
+    # Start one node from that folder, as `ros2 run ddmr_formation_ros plant_node` would, with
+    # the installed scenario file: it must come up and wait for its peers (lockstep).
+    site = next((prefix / "lib").glob("python3*/site-packages"))
+    run_env = dict(env)
+    run_env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), env.get("PYTHONPATH")]))
+    run_env["AMENT_PREFIX_PATH"] = os.pathsep.join([str(prefix), sys.prefix])
+    node = subprocess.Popen(
+        [str(lib / "plant_node"), "--ros-args", "-r", "__ns:=/robot1",
+         "--params-file", str(share / PACKAGE / "config" / "circle.yaml")],
+        env=run_env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):
+            node.wait(timeout=3.0)  # still running: waiting for planner and controller
+    finally:
+        node.send_signal(signal.SIGINT)
+        out, _ = node.communicate(timeout=20)
+    assert "error" not in out.lower(), out
+    bad = subprocess.run([str(lib / "plant_node"), "--ros-args", "-p", "robot.body_mass:=-1.0",
+                          "-r", "__ns:=/robot1"], env=run_env, capture_output=True, text=True,
+                         timeout=60, stdin=subprocess.DEVNULL)
+    assert bad.returncode == 2
+    assert "robot.body_mass" in bad.stderr

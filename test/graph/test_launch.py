@@ -13,10 +13,7 @@ import time
 
 import numpy as np
 import pytest
-
-from ddmr_formation_ros.bag.reader import open_bag, read_run
-
-from .helpers import (
+from support import (
     CLI,
     REPO,
     assert_consecutive_steps,
@@ -27,6 +24,8 @@ from .helpers import (
     unique_config,
     wait_gone,
 )
+
+from ddmr_formation_ros.bag.reader import open_bag, read_run
 
 pytestmark = pytest.mark.slow
 DURATION = "1.0"

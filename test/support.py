@@ -1,7 +1,8 @@
-"""Shared helpers of the graph tests: run the CLI, find our processes, compare bags."""
+"""Helpers of the tests that start processes: run the CLI, find processes, compare bags."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -12,7 +13,7 @@ from pathlib import Path
 
 from ddmr_formation_ros.bag.reader import open_bag
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "ddmr_formation_ros.cli.main"]
 
 
@@ -43,10 +44,8 @@ def processes_with(marker: str) -> list[tuple[int, str]]:
 def kill_all(marker: str) -> None:
     """Clean-up of last resort: SIGKILL whatever a failed test left behind."""
     for pid, _ in processes_with(marker):
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
 
 
 def wait_gone(marker: str, timeout: float = 10.0) -> list[tuple[int, str]]:
