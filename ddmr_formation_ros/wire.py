@@ -8,8 +8,8 @@ message shape. The bytes decode (in rclpy, rosbags and mcap-ros2) to exactly the
 ``rclpy.serialization.serialize_message`` would encode, and equal its bytes except that padding
 is always zero (rclpy leaves whatever was in its buffer in padding bytes, and appends stray
 bytes after some JointStates) and that the length is padded to a multiple of 4, as the DDS
-payload is (so a recorder receives the same bytes), so a run's payloads are deterministic. Nodes publish them raw,
-subscribers read them raw, and ``simulate`` writes them to the bag unchanged.
+payload is (so a recorder receives the same bytes): a run's payloads are deterministic. Nodes
+publish them raw, subscribers read them raw, and ``simulate`` writes them to the bag unchanged.
 
 Layout rules (XCDR1): a 4-byte encapsulation header ``00 01 00 00``; offsets count from after
 it; primitives align to their size; strings are a uint32 length (with the NUL) then the bytes;
