@@ -64,6 +64,52 @@ def _graph(settings: Settings, params_file: Path, overrides: dict, tmp: Path, na
     return result.real_time_factor or float("nan"), dropped
 
 
+_CATEGORIES = (
+    ("compute (core numerics)", lambda f, n: "/ddmr_formation_ros/core/" in f),
+    ("messages (wire encode/decode, bag write)",
+     lambda f, n: any(k in f for k in ("/wire.py", "/protocol.py", "/conversions.py", "/bag/"))),
+    ("transport (publish, take)", lambda f, n: n in ("publish_raw", "take_message") or
+     ("publish" in n and "rclpy" in f)),
+    ("executor and DDS threads (spin_once, waiting sets, callbacks' glue)",
+     lambda f, n: "rclpy" in f or "spin_once" in n or "method 'acquire'" in n),
+)
+
+
+def profile_graph(settings: Settings, params_file: Path, overrides: dict, composed: bool) -> str:
+    """CPU time per lockstep step by category, from cProfile (process time) of every node."""
+    import os
+    import pstats
+
+    from .launcher.launch import launch
+
+    with tempfile.TemporaryDirectory(prefix="ddmr-profile-") as tmpdir:
+        tmp = Path(tmpdir)
+        (tmp / "prof").mkdir()
+        os.environ["DDMR_PROFILE_DIR"] = str(tmp / "prof")
+        try:
+            result = launch(settings, params_file, overrides, tmp / "bag", show_progress=False,
+                            log_dir=tmp / "logs", composed=composed)
+        finally:
+            del os.environ["DDMR_PROFILE_DIR"]
+        if result.code != 0:
+            raise RuntimeError(f"graph run failed: {result.reason}")
+        steps = settings.scenario.steps + 1
+        lines = [f"CPU time per step ({'composed' if composed else 'one process per node'}, "
+                 f"recorder on, {steps} steps; start-up included, so read the split):"]
+        totals: dict[str, float] = {}
+        grand = 0.0
+        for prof in sorted((tmp / "prof").glob("*.prof")):
+            stats = pstats.Stats(str(prof)).stats
+            for (filename, _, name), (_, _, tottime, _, _) in stats.items():
+                grand += tottime
+                label = next((c for c, test in _CATEGORIES if test(filename, name)), "other")
+                totals[label] = totals.get(label, 0.0) + tottime
+        for label, value in sorted(totals.items(), key=lambda kv: -kv[1]):
+            lines.append(f"  {label:<70} {1e3 * value / steps:7.3f} ms")
+        lines.append(f"  {'total over all processes':<70} {1e3 * grand / steps:7.3f} ms")
+        return "\n".join(lines)
+
+
 def run_bench(args: argparse.Namespace) -> int:
     """Run the benchmarks and print a table of medians."""
     overrides = {"scenario.duration": args.duration}
@@ -94,6 +140,9 @@ def run_bench(args: argparse.Namespace) -> int:
         dropped = f"{max(d)}" if d else "-"
         print(f"{label:<36} {statistics.median(values):>10.1f} {min(values):>8.1f} "
               f"{max(values):>8.1f} {dropped:>8}")
+    if getattr(args, "profile", False):
+        for composed in (False, True):
+            print(profile_graph(settings, params_file.resolve(), overrides, composed))
     base = statistics.median(rows["offline, simulate (bag written)"])
     for label in ("graph, one process per node", "graph, composed"):
         if label in rows:

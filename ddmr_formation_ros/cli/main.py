@@ -164,6 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
     p.add_argument("--runs", type=int, default=5, help="runs; the median is reported")
     p.add_argument("--offline-only", action="store_true", help="skip the ROS graph runs")
+    p.add_argument("--profile", action="store_true",
+                   help="also profile one graph run of each kind: CPU time per step by category")
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -195,9 +195,16 @@ class Plant:
         self._applied = (tau_r, tau_l)
         n = max(1, math.ceil(dt / self.substep - 1e-9))
         h = dt / n
+        push = self.push
+        pushing = push.duration > 0.0  # else push.torque is (0.0, 0.0) throughout
+        tr, tl = tau_r + 0.0, tau_l + 0.0
+        s = self._s
         for i in range(n):
-            pr, pl = self.push.torque(t + i * h)
-            self._substep(tau_r + pr, tau_l + pl, h)
+            if pushing:
+                pr, pl = push.torque(t + i * h)
+                tr, tl = tau_r + pr, tau_l + pl
+            s = self._substep(s, tr, tl, h)
+        self._s = s
 
     # -- integration ----------------------------------------------------------------------
     def _modes(self, s: list[float], tr: float, tl: float) -> tuple[float, float, int, int]:
@@ -283,8 +290,11 @@ class Plant:
     ) -> list[float]:
         """One classical RK4 step of length h (s) from s under frozen friction modes.
 
-        Indexing over the 7 state entries is faster here than zip (the hot loop).
+        Two free wheels (the common case) take the hand-inlined ``_rk4_free``; a held wheel
+        takes the plain textbook form over ``_deriv``.
         """
+        if not (modes[2] or modes[3]):
+            return self._rk4_free(s, tr, tl, h, modes[0], modes[1])
         hh = 0.5 * h
         k1 = self._deriv(s, tr, tl, modes)
         k2 = self._deriv([s[i] + hh * k1[i] for i in _STATE], tr, tl, modes)
@@ -293,9 +303,71 @@ class Plant:
         h6 = h / 6.0
         return [s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in _STATE]
 
-    def _substep(self, tr: float, tl: float, h: float) -> None:
-        """Advance the state by one substep h (s) under the wheel torques tr, tl (N m)."""
-        s = self._s
+    def _rk4_free(
+        self, s: list[float], tr: float, tl: float, h: float, sr: float, sl: float
+    ) -> list[float]:
+        """``_rk4`` with both wheels free (friction signs sr, sl), written out for speed.
+
+        This is the hot loop (4 derivative evaluations per 1 ms substep per robot), so the
+        stages are inlined with local variables. ``_deriv`` depends on theta and the wheel
+        speeds only, so the stages carry just those three; every other operation is the one
+        ``_deriv`` and the textbook combination do, on the same operands in the same order
+        (e.g. 0.5 * r * w is (0.5 * r) * w), so the result is bit-identical to the plain form.
+        Keep the two in step.
+        """
+        half_r, b, vc = 0.5 * self._r, self._b, self._vc
+        i11, i12 = self._i11, self._i12
+        cu, cv = self.friction.coulomb, self.friction.viscous
+        gr, gl = tr - cu * sr, tl - cu * sl  # the torques' first terms, the same at all stages
+        x, y, th, qr, ql, wr, wl = s
+        hh = 0.5 * h
+        cos, sin = math.cos, math.sin
+        # Stage 1, at s. Each stage: body speeds v, om (m/s, rad/s), wheel forces f (N m),
+        # wheel accelerations a (rad/s^2), then the pose rates v cos th, v sin th.
+        v = half_r * (wr + wl)
+        om1 = half_r * (wr - wl) / b
+        k = vc * om1
+        fr, fl = gr - cv * wr - k * wl, gl - cv * wl + k * wr
+        ar1, al1 = i11 * fr + i12 * fl, i12 * fr + i11 * fl
+        dx1, dy1 = v * cos(th), v * sin(th)
+        # Stage 2, at s + h/2 k1.
+        th2, wr2, wl2 = th + hh * om1, wr + hh * ar1, wl + hh * al1
+        v = half_r * (wr2 + wl2)
+        om2 = half_r * (wr2 - wl2) / b
+        k = vc * om2
+        fr, fl = gr - cv * wr2 - k * wl2, gl - cv * wl2 + k * wr2
+        ar2, al2 = i11 * fr + i12 * fl, i12 * fr + i11 * fl
+        dx2, dy2 = v * cos(th2), v * sin(th2)
+        # Stage 3, at s + h/2 k2.
+        th3, wr3, wl3 = th + hh * om2, wr + hh * ar2, wl + hh * al2
+        v = half_r * (wr3 + wl3)
+        om3 = half_r * (wr3 - wl3) / b
+        k = vc * om3
+        fr, fl = gr - cv * wr3 - k * wl3, gl - cv * wl3 + k * wr3
+        ar3, al3 = i11 * fr + i12 * fl, i12 * fr + i11 * fl
+        dx3, dy3 = v * cos(th3), v * sin(th3)
+        # Stage 4, at s + h k3.
+        th4, wr4, wl4 = th + h * om3, wr + h * ar3, wl + h * al3
+        v = half_r * (wr4 + wl4)
+        om4 = half_r * (wr4 - wl4) / b
+        k = vc * om4
+        fr, fl = gr - cv * wr4 - k * wl4, gl - cv * wl4 + k * wr4
+        ar4, al4 = i11 * fr + i12 * fl, i12 * fr + i11 * fl
+        dx4, dy4 = v * cos(th4), v * sin(th4)
+        # s + h/6 (k1 + 2 k2 + 2 k3 + k4); the wheel angles' rates are the stage speeds.
+        h6 = h / 6.0
+        return [
+            x + h6 * (dx1 + 2.0 * dx2 + 2.0 * dx3 + dx4),
+            y + h6 * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4),
+            th + h6 * (om1 + 2.0 * om2 + 2.0 * om3 + om4),
+            qr + h6 * (wr + 2.0 * wr2 + 2.0 * wr3 + wr4),
+            ql + h6 * (wl + 2.0 * wl2 + 2.0 * wl3 + wl4),
+            wr + h6 * (ar1 + 2.0 * ar2 + 2.0 * ar3 + ar4),
+            wl + h6 * (al1 + 2.0 * al2 + 2.0 * al3 + al4),
+        ]
+
+    def _substep(self, s: list[float], tr: float, tl: float, h: float) -> list[float]:
+        """The state s advanced by one substep h (s) under the wheel torques tr, tl (N m)."""
         modes = self._modes(s, tr, tl)
         new = self._rk4(s, tr, tl, h, modes)
         if self.friction.coulomb > 0.0:
@@ -303,7 +375,7 @@ class Plant:
             # The common case (signs kept) costs these two comparisons and nothing more.
             if (sr != 0.0 and new[5] * sr <= 0.0) or (sl != 0.0 and new[6] * sl <= 0.0):
                 new = self._resolve_stops(s, tr, tl, h, modes, new)
-        self._s = new
+        return new
 
     def _resolve_stops(
         self, s: list[float], tr: float, tl: float, h: float,

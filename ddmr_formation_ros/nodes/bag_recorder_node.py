@@ -14,6 +14,7 @@ logs that would make two identical runs differ.
 from __future__ import annotations
 
 import importlib
+import os
 import re
 import signal
 import struct
@@ -142,7 +143,24 @@ class BagRecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point of ``bag_recorder_node``: record until SIGINT/SIGTERM, then close the bag."""
+    """Entry point of ``bag_recorder_node``: record until SIGINT/SIGTERM, then close the bag.
+
+    With DDMR_PROFILE_DIR set it runs under cProfile (CPU time), like the other nodes.
+    """
+    profile_dir = os.environ.get("DDMR_PROFILE_DIR")
+    if profile_dir:
+        import cProfile
+
+        profiler = cProfile.Profile(time.process_time)
+        try:
+            profiler.runcall(_main, args)
+        finally:
+            profiler.dump_stats(os.path.join(profile_dir, f"{os.getpid()}.prof"))
+        return
+    _main(args)
+
+
+def _main(args: list[str] | None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = {"requested": False}
 

@@ -222,7 +222,7 @@ def run_nodes(factories: Sequence[Callable[[], FormationNode]],
     if profile_dir:
         import cProfile
 
-        profiler = cProfile.Profile()
+        profiler = cProfile.Profile(time.process_time)  # CPU time, not wall time
         try:
             return profiler.runcall(_run_nodes, factories, args)
         finally:
