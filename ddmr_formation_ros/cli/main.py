@@ -7,6 +7,7 @@ stderr naming what is wrong and exit status 2; Ctrl-C with status 130.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import sys
@@ -15,6 +16,10 @@ from pathlib import Path
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+
+# Further subcommands, one module each under cli/, each with ``register(subparsers)`` that adds
+# its parser and sets ``func`` (a function of the parsed args returning the exit status).
+_COMMAND_MODULES: tuple[str, ...] = ()
 
 
 class CliError(Exception):
@@ -158,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_metrics)
+
+    for name in _COMMAND_MODULES:
+        importlib.import_module(f"{__package__}.{name}").register(sub)
 
     p = sub.add_parser("bench", help="benchmarks: offline real-time factor")
     p.add_argument("--scenario", default="circle")

@@ -139,6 +139,38 @@ class Formation:
         ]
 
 
+def _fixed_slot(
+    cx: list[float], cy: list[float], sp: list[float], cp: list[float], ox: float, oy: float
+) -> tuple[list[float], list[float]]:
+    """Taylor coefficients of the slot c + Rot(psi) o (m) for a fixed offset o = (ox, oy).
+
+    cx, cy, sp, cp: coefficients of c and of sin psi, cos psi. The same numbers, bit for bit,
+    as the jet expressions px = cx + cp * ox - sp * oy, py = cy + sp * ox + cp * oy with ox, oy
+    as constant jets [o, 0.0, 0.0, ...], at a fraction of the cost: coefficient k of cp * ox is
+    0.0 + cp_0 * 0.0 + ... + cp_(k-1) * 0.0 + cp_k * ox, whose terms but the last are +-0.0
+    when cp is finite (the caller checks), so it is exactly 0.0 + cp_k * ox. The "0.0 +" is
+    kept: it turns a -0.0 product into 0.0, as the full sum does.
+    """
+    px = [x + (0.0 + c * ox) - (0.0 + s * oy) for x, s, c in zip(cx, sp, cp, strict=True)]
+    py = [y + (0.0 + s * ox) + (0.0 + c * oy) for y, s, c in zip(cy, sp, cp, strict=True)]
+    return px, py
+
+
+def _slot_reference(px: list[float], py: list[float]) -> SlotReference:
+    """A slot's reference from the Taylor coefficients (order 3) of its position (m).
+
+    Its heading is the direction of motion, atan2 of the velocity (order 2).
+    """
+    th = J.atan2_coeffs(
+        [k * py[k] for k in range(1, len(py))], [k * px[k] for k in range(1, len(px))]
+    )
+    return SlotReference(
+        px[0], py[0], th[0],
+        px[1], py[1], th[1],
+        2.0 * px[2], 2.0 * py[2], 2.0 * th[2],
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class StructureState:
     """The virtual structure at one instant: s (s), ds/dt, pose (m, rad) and velocity."""
@@ -184,18 +216,20 @@ class VirtualStructure:
         cx, cy = self.trajectory.position(sj)
         psi = J.atan2(cy.diff(), cx.diff())  # order 3
         sp, cp = J.sincos(psi)
-        refs = []
-        for ox, oy in self.formation.offset_jets(sj.truncate(3)):
-            px = cx.truncate(3) + cp * ox - sp * oy
-            py = cy.truncate(3) + sp * ox + cp * oy
-            th = J.atan2(py.diff(), px.diff())  # order 2
-            refs.append(
-                SlotReference(
-                    px.c[0], py.c[0], th.c[0],
-                    px.c[1], py.c[1], th.c[1],
-                    2.0 * px.c[2], 2.0 * py.c[2], 2.0 * th.c[2],
-                )
-            )
+        cx3, cy3 = cx.truncate(3), cy.truncate(3)
+        if self.formation.target is None and all(map(math.isfinite, sp.c + cp.c)):
+            # Fixed offsets (the common case, every control step): see _fixed_slot.
+            slots = [
+                _fixed_slot(cx3.c, cy3.c, sp.c, cp.c, float(ox), float(oy))
+                for ox, oy in self.formation.offsets
+            ]
+        else:
+            slots = []
+            for ox, oy in self.formation.offset_jets(sj.truncate(3)):
+                px = cx3 + cp * ox - sp * oy
+                py = cy3 + sp * ox + cp * oy
+                slots.append((px.c, py.c))
+        refs = [_slot_reference(px, py) for px, py in slots]
         state = StructureState(s, rate, cx.c[0], cy.c[0], psi.c[0], cx.c[1], cy.c[1], psi.c[1])
         return state, refs
 

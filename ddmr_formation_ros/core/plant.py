@@ -368,8 +368,17 @@ class Plant:
 
     def _substep(self, s: list[float], tr: float, tl: float, h: float) -> list[float]:
         """The state s advanced by one substep h (s) under the wheel torques tr, tl (N m)."""
-        modes = self._modes(s, tr, tl)
-        new = self._rk4(s, tr, tl, h, modes)
+        wr, wl = s[5], s[6]
+        if self.friction.coulomb <= 0.0 or (wr != 0.0 and wl != 0.0):
+            # The common case, inlined for speed: no wheel needs a mode decision, _modes
+            # would return the speed signs and two free wheels.
+            sr = 1.0 if wr > 0 else (-1.0 if wr < 0 else 0.0)
+            sl = 1.0 if wl > 0 else (-1.0 if wl < 0 else 0.0)
+            modes = (sr, sl, _FREE, _FREE)
+            new = self._rk4_free(s, tr, tl, h, sr, sl)
+        else:
+            modes = self._modes(s, tr, tl)
+            new = self._rk4(s, tr, tl, h, modes)
         if self.friction.coulomb > 0.0:
             sr, sl = modes[0], modes[1]
             # The common case (signs kept) costs these two comparisons and nothing more.
