@@ -25,6 +25,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
+from .. import protocol as proto
 from ..core.errors import ParameterError
 from ..settings import PARAMETERS, Settings, settings_from_values
 
@@ -62,6 +63,10 @@ class FormationNode(Node):
         self._waiting_since = time.monotonic()
         self._waiting_for: Callable[[], str] | None = None
         self.lockstep = self.settings.scenario.time_mode == "lockstep"
+        sc = self.settings.scenario
+        self.clock = proto.StepClock.from_periods(sc.control_period, sc.marker_period)
+        self.steps = sc.steps
+        self.k = 0  # the lockstep step this node is at
 
     # -- identity -------------------------------------------------------------------------
     def robot_name(self) -> str:
@@ -120,6 +125,17 @@ class FormationNode(Node):
         )
 
     # -- lockstep waiting -----------------------------------------------------------------
+    def is_current(self, what: str, stamp: int) -> bool:
+        """True if a message stamped ``stamp`` (ns) belongs to this node's current step;
+        otherwise it is logged and ignored (a stale, repeated or future message)."""
+        expected = self.clock.stamp(self.k)
+        if stamp == expected:
+            return True
+        self.get_logger().warning(
+            f"ignored {what} stamped {stamp * 1e-9:.3f} s, expected {expected * 1e-9:.3f} s"
+        )
+        return False
+
     def waiting(self, describe: Callable[[], str] | None) -> None:
         """Say what the node now waits for (None: nothing); restarts the timeout clock."""
         self._waiting_for = describe

@@ -31,8 +31,6 @@ class CtcControllerNode(FormationNode):
         self.robot = self.robot_name()
         self.controller = self.settings.controller(self.robot)
         s = self.settings.scenario
-        self.clock = proto.StepClock.from_periods(s.control_period, s.marker_period)
-        self.steps = s.steps
         qos = proto.offered_qos("")
         self.pub = self.create_publisher(JointState, proto.TORQUE_CMD, qos)
         self.gate_on(self.pub, consumers=1)  # the plant
@@ -43,7 +41,6 @@ class CtcControllerNode(FormationNode):
             MultiDOFJointTrajectory, proto.REFERENCE, self.on_reference, qos, raw=True
         )
         self.inputs: dict[int, dict[str, object]] = {}
-        self.k = 0
         # Real time: the latest value of each input and when it arrived (monotonic s).
         self.latest: dict[str, tuple[float, object]] = {}
         self.stopped = False
@@ -77,11 +74,7 @@ class CtcControllerNode(FormationNode):
             if name == proto.REFERENCE:
                 self.act_realtime(stamp)
             return
-        expected = self.clock.stamp(self.k)
-        if stamp != expected:
-            self.get_logger().warning(
-                f"ignored {name} stamped {stamp * 1e-9:.3f} s, expected {expected * 1e-9:.3f} s"
-            )
+        if not self.is_current(name, stamp):
             return
         have = self.inputs.setdefault(stamp, {})
         have[name] = value

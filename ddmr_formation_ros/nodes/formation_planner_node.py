@@ -32,9 +32,6 @@ class FormationPlannerNode(FormationNode):
         s = self.settings
         self.robots = s.robots
         self.structure = s.virtual_structure()
-        sc = s.scenario
-        self.clock = proto.StepClock.from_periods(sc.control_period, sc.marker_period)
-        self.steps = s.scenario.steps
         qos = proto.offered_qos("")
         self.ref_pubs = {
             r: self.create_publisher(
@@ -52,7 +49,6 @@ class FormationPlannerNode(FormationNode):
         for p in self.graph_pubs.values():
             self.gate_on(p, consumers=0)  # only the recorder, when there is one
         self.truth: dict[int, dict[str, tuple[float, float]]] = {}
-        self.k = 0
         for r in self.robots:
             self.create_subscription(
                 Odometry, proto.robot_topic(r, proto.GROUND_TRUTH),
@@ -80,12 +76,7 @@ class FormationPlannerNode(FormationNode):
         if not self.lockstep:
             self.latest[robot] = (pose.x, pose.y)
             return
-        expected = self.clock.stamp(self.k)
-        if stamp != expected:
-            self.get_logger().warning(
-                f"ignored /{robot}/{proto.GROUND_TRUTH} stamped {stamp * 1e-9:.3f} s, "
-                f"expected {expected * 1e-9:.3f} s"
-            )
+        if not self.is_current(f"/{robot}/{proto.GROUND_TRUTH}", stamp):
             return
         have = self.truth.setdefault(stamp, {})
         have[robot] = (pose.x, pose.y)

@@ -27,11 +27,7 @@ class PlantNode(FormationNode):
         super().__init__("plant_node", **node_options)
         self.robot = self.robot_name()
         self.unit = self.settings.robot_unit(self.robot)
-        self.clock = proto.StepClock.from_periods(
-            self.settings.scenario.control_period, self.settings.scenario.marker_period
-        )
         self.period = self.settings.scenario.control_period
-        self.steps = self.settings.scenario.steps
         qos = proto.offered_qos("")
         self.pubs = {
             proto.GROUND_TRUTH: self.create_publisher(Odometry, proto.GROUND_TRUTH, qos),
@@ -42,7 +38,6 @@ class PlantNode(FormationNode):
         self.gate_on(self.pubs[proto.GROUND_TRUTH], consumers=1)  # the planner
         self.gate_on(self.pubs[proto.ODOM], consumers=1)  # the controller
         self.gate_on(self.pubs[proto.JOINT_STATES], consumers=1)  # the controller
-        self.k = 0
         self.latest_command = (0.0, 0.0)
         self.t = 0.0  # the plant's own sim time (s)
         self.last_tick: float | None = None
@@ -74,12 +69,7 @@ class PlantNode(FormationNode):
             self.latest_command = tau
             self.command_time = time.monotonic()
             return
-        expected = self.clock.stamp(self.k)
-        if stamp != expected:
-            self.get_logger().warning(
-                f"ignored {proto.TORQUE_CMD} stamped {stamp * 1e-9:.3f} s, "
-                f"expected {expected * 1e-9:.3f} s"
-            )
+        if not self.is_current(proto.TORQUE_CMD, stamp):
             return
         if self.k >= self.steps:
             self.waiting(None)
