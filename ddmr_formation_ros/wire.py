@@ -75,6 +75,12 @@ def _str(text: str) -> tuple[int, bytes]:
     return len(raw), raw
 
 
+def _yaw_quaternion(yaw: float) -> tuple[float, float]:
+    """(z, w) of the unit quaternion of a rotation by yaw (rad) about z (x = y = 0)."""
+    half = 0.5 * yaw
+    return math.sin(half), math.cos(half)
+
+
 # -------------------------------------------------------------------------------- Odometry
 @lru_cache(maxsize=64)
 def _odometry_layout(frame: str, child: str) -> tuple[struct.Struct, tuple]:
@@ -95,10 +101,10 @@ def encode_odometry(stamp: int, child_frame: str, pose: Pose2D, frame: str = WOR
     the child frame: linear.x = v (m/s), angular.z = omega (rad/s); covariances zero."""
     st, (lf, f, lc, c) = _odometry_layout(frame, child_frame)
     sec, nsec = divmod(stamp, _NS)
-    half = 0.5 * pose.yaw
+    qz, qw = _yaw_quaternion(pose.yaw)
     return st.pack(
         ENCAPSULATION, sec, nsec, lf, f, lc, c,
-        pose.x, pose.y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half),
+        pose.x, pose.y, 0.0, 0.0, 0.0, qz, qw,
         pose.v, 0.0, 0.0, 0.0, 0.0, pose.omega,
     )
 
@@ -171,10 +177,10 @@ def encode_reference(stamp: int, joint: str, ref: SlotReference) -> bytes:
     omega; accelerations[0] = (ax, ay) m/s^2, angular.z = alpha; time_from_start 0."""
     st, head = _reference_layout(joint)
     sec, nsec = divmod(stamp, _NS)
-    half = 0.5 * ref.theta
+    qz, qw = _yaw_quaternion(ref.theta)
     return st.pack(
         ENCAPSULATION, sec, nsec, *head, 1,
-        1, ref.x, ref.y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half),
+        1, ref.x, ref.y, 0.0, 0.0, 0.0, qz, qw,
         1, ref.vx, ref.vy, 0.0, 0.0, 0.0, ref.omega,
         1, ref.ax, ref.ay, 0.0, 0.0, 0.0, ref.alpha,
         0, 0,
@@ -384,12 +390,28 @@ class WireLink:
 
     ``simulate`` passes it to the TeamStepper so that the controllers see exactly the numbers
     they see in the graph (a yaw carried as a quaternion comes back rounded in its last bits).
+
+    Only the yaw changes on the way: every other value travels as a double, unchanged. So the
+    link computes just that, with the encoders' ``_yaw_quaternion`` and the decoders' checks
+    and ``_yaw``, in the decoders' order: the same numbers (and the same WireError for a
+    non-finite value) as encode_odometry then decode_odometry (likewise for references),
+    without building and parsing the bytes, which cost more than the controller (simulate's
+    hot path).
     """
 
     def pose(self, pose: Pose2D) -> Pose2D:
         """An odometry pose after encode_odometry then decode_odometry."""
-        return decode_odometry(encode_odometry(0, "", pose))[1]
+        qz, qw = _yaw_quaternion(pose.yaw)
+        x, y, v, om = float(pose.x), float(pose.y), float(pose.v), float(pose.omega)
+        _finite("Odometry", _ODOM_FIELDS, (x, y, 0.0, 0.0, qz, qw, v, om))
+        return Pose2D(x, y, _yaw(0.0, 0.0, qz, qw, "Odometry", "pose.orientation"), v, om)
 
     def reference(self, ref: SlotReference) -> SlotReference:
         """A slot reference after encode_reference then decode_reference."""
-        return decode_reference(encode_reference(0, "", ref))[1]
+        what = "reference"
+        qz, qw = _yaw_quaternion(ref.theta)
+        x, y, vx, vy = float(ref.x), float(ref.y), float(ref.vx), float(ref.vy)
+        om, ax, ay, al = float(ref.omega), float(ref.ax), float(ref.ay), float(ref.alpha)
+        _finite(what, _REF_FIELDS, (x, y, 0.0, 0.0, qz, qw, vx, vy, om, ax, ay, al))
+        theta = _yaw(0.0, 0.0, qz, qw, what, "transforms[0].rotation")
+        return SlotReference(x, y, theta, vx, vy, om, ax, ay, al)

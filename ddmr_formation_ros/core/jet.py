@@ -271,9 +271,12 @@ def atan2_coeffs(yc: Sequence[float], xc: Sequence[float]) -> list[float]:
     The value is math.atan2; the rest integrates the rate (x y' - y x') / (x^2 + y^2).
     """
     n = min(len(yc), len(xc))
-    value = math.atan2(yc[0], xc[0])
+    x0, y0 = xc[0], yc[0]
+    value = math.atan2(y0, x0)
     if n == 1:
         return [value]
+    if n <= 4:
+        return _atan2_short(xc, yc, n, value)
     m = n - 1  # coefficients of the rate
     dx = [k * xc[k] for k in range(1, n)]
     dy = [k * yc[k] for k in range(1, n)]
@@ -282,6 +285,34 @@ def atan2_coeffs(yc: Sequence[float], xc: Sequence[float]) -> list[float]:
     rate = _quotient(num, den, m)
     # Integrate the rate series: c_k = rate_(k-1) / k.
     return [value] + [rk / (k + 1) for k, rk in enumerate(rate)]
+
+
+def _atan2_short(xc: Sequence[float], yc: Sequence[float], n: int, value: float) -> list[float]:
+    """The general branch of atan2_coeffs written out for 2 <= n <= 4 (orders 1 to 3).
+
+    With x' = [x1, 2 x2, 3 x3] (likewise y'): num_k = (x y')_k - (y x')_k, den_k = (x x)_k +
+    (y y)_k, rate = num / den by the _quotient recurrence, and c_k = rate_(k-1) / k; every
+    sum in the same order as _product and _quotient (1 * x1 is x1, and / 1 is exact).
+    """
+    x0, y0, x1, y1 = xc[0], yc[0], xc[1], yc[1]
+    den0 = (0.0 + x0 * x0) + (0.0 + y0 * y0)
+    q0 = ((0.0 + x0 * y1) - (0.0 + y0 * x1)) / den0
+    out = [value, q0]
+    if n > 2:
+        x2, y2 = xc[2], yc[2]
+        dx1, dy1 = 2 * x2, 2 * y2
+        num1 = (0.0 + x0 * dy1 + x1 * y1) - (0.0 + y0 * dx1 + y1 * x1)
+        den1 = (0.0 + x0 * x1 + x1 * x0) + (0.0 + y0 * y1 + y1 * y0)
+        q1 = (num1 - (0.0 + q0 * den1)) / den0
+        out.append(q1 / 2)
+    if n > 3:
+        x3, y3 = xc[3], yc[3]
+        dx2, dy2 = 3 * x3, 3 * y3
+        num2 = (0.0 + x0 * dy2 + x1 * dy1 + x2 * y1) - (0.0 + y0 * dx2 + y1 * dx1 + y2 * x1)
+        den2 = (0.0 + x0 * x2 + x1 * x1 + x2 * x0) + (0.0 + y0 * y2 + y1 * y1 + y2 * y0)
+        q2 = (num2 - (0.0 + q0 * den2 + q1 * den1)) / den0
+        out.append(q2 / 3)
+    return out
 
 
 def atan2(y: Jet, x: Jet) -> Jet:
