@@ -7,7 +7,9 @@ log time = sim time.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from . import protocol, wire
 from .bag.writer import BagWriter, qos_yaml
@@ -15,9 +17,16 @@ from .progress import Progress
 from .settings import Settings
 
 
-def simulate(settings: Settings, out: str | Path, show_progress: bool = True) -> Path:
+def simulate(
+    settings: Settings,
+    out: str | Path,
+    show_progress: bool = True,
+    bag_options: Mapping[str, Any] | None = None,
+) -> Path:
     """Run the scenario to its end and write the bag at ``out`` (a new directory).
 
+    ``bag_options`` are :class:`~ddmr_formation_ros.bag.writer.BagWriter` keywords
+    (``max_bag_size`` bytes, ``max_bag_duration`` s, ``chunk_size`` bytes, ``compression``).
     On KeyboardInterrupt the bag written so far is closed (readable) and the interrupt re-raised.
     Returns the bag directory.
     """
@@ -29,7 +38,7 @@ def simulate(settings: Settings, out: str | Path, show_progress: bool = True) ->
     progress = Progress(
         f"simulate {settings.scenario.name}", settings.scenario.duration, enabled=show_progress
     )
-    with BagWriter(out) as bag:
+    with BagWriter(out, **(bag_options or {})) as bag:
         handles = {
             topic: bag.add_topic(topic, msgtype, qos_yaml(protocol.offered_qos(topic)))
             for topic, msgtype in protocol.all_topics(robots)

@@ -17,24 +17,25 @@ from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 from numpy.typing import NDArray
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.interfaces import Connection, MessageDefinitionFormat
-from rosbags.rosbag2 import ReaderError
-from rosbags.rosbag2.storage_mcap import McapReader
-from rosbags.serde import SerdeError
-from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
 from ddmr_formation_ros import wire
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.core.types import SlotReference
 
-__all__ = ["Bag", "RobotRun", "RunData", "iter_messages", "open_bag", "read_run"]
+if TYPE_CHECKING:  # rosbags is imported where it is used: read_run and info do without it
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import Connection
+    from rosbags.rosbag2.storage_mcap import McapReader
+    from rosbags.typesys.store import Typestore
+
+__all__ = [
+    "Bag", "RobotRun", "RunData", "iter_messages", "open_bag", "read_metadata", "read_run",
+]
 
 SUPPORTED_VERSIONS = range(5, 10)
 """rosbag2 metadata versions read here (MCAP exists since version 5; Jazzy writes 9)."""
@@ -45,8 +46,10 @@ _REINDEX_HINT = "`ddmr-formation reindex` may recover it"
 # ---------------------------------------------------------------------------------- opening
 
 
-def _check_metadata(path: Path) -> None:
-    """Check metadata.yaml of bag directory ``path`` before rosbags opens it.
+def read_metadata(path: Path) -> dict[str, Any]:
+    """Check metadata.yaml of bag directory ``path`` and return its ``rosbag2_bagfile_information``.
+
+    Checks what rosbags would trip over, so that the user gets one line naming the fault.
 
     Raises:
         BagError: missing or unreadable metadata, unsupported version, storage other than
@@ -57,8 +60,9 @@ def _check_metadata(path: Path) -> None:
         mcaps = sorted(p.name for p in path.glob("*.mcap"))
         hint = f"; it holds {', '.join(mcaps)}: {_REINDEX_HINT}" if mcaps else ""
         raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml){hint}")
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml: 10x faster
     try:
-        document = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+        document = yaml.load(meta_path.read_text(encoding="utf-8"), Loader=loader)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         first = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise BagError(f"{meta_path}: unreadable metadata ({first})") from None
@@ -83,10 +87,17 @@ def _check_metadata(path: Path) -> None:
             raise BagError(f"{path}: data file {data.name} listed in metadata.yaml is missing")
         if data.stat().st_size == 0:
             raise BagError(f"{data}: MCAP file is empty")
+    return info
+
+
+_check_metadata = read_metadata  # the name used before read_metadata returned the metadata
 
 
 def _typestore_from(connections: Iterable[Connection]) -> Typestore:
     """Build a type store from the definitions stored in the bag (Jazzy's where none)."""
+    from rosbags.interfaces import MessageDefinitionFormat
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
     types: dict[str, Any] = {}
     missing = False
     for connection in connections:
@@ -109,6 +120,8 @@ def _tolerant_deserializer(store: Typestore) -> Any:
     :func:`ddmr_formation_ros.conversions.serialize` may carry a few trailing bytes (rmw's
     size estimate); rosbags rejects more than 3. Every other check stays.
     """
+    from rosbags.serde import SerdeError
+
     strict = store.deserialize_cdr
 
     def deserialize(raw: bytes | memoryview, msgtype: str) -> Any:
@@ -137,6 +150,11 @@ class Bag:
 
     def __init__(self, path: Path) -> None:
         """Open ``path``; see :func:`open_bag`."""
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.rosbag2 import ReaderError
+        from rosbags.rosbag2.storage_mcap import McapReader
+        from rosbags.typesys import Stores, TypesysError, get_typestore
+
         self.path = path
         self._reader: AnyReader | None = None
         self._storage: McapReader | None = None
@@ -189,6 +207,10 @@ class Bag:
         Raises:
             BagError: a record cannot be read.
         """
+        from rosbags.highlevel import AnyReaderError
+        from rosbags.rosbag2 import ReaderError
+        from rosbags.typesys import TypesysError
+
         wanted = None if topics is None else set(topics)
         connections = [c for c in self._connections if wanted is None or c.topic in wanted]
         if not connections:
@@ -216,6 +238,9 @@ class Bag:
         Raises:
             BagError: a record cannot be read or deserialized.
         """
+        from rosbags.serde import SerdeError
+        from rosbags.typesys import TypesysError
+
         deserialize = _tolerant_deserializer(self._typestore)
         for topic, msgtype, log_time, raw in self.raw_messages(topics):
             try:
@@ -260,6 +285,17 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
             directory, missing metadata, unsupported version, not MCAP, empty or truncated file.
     """
     bag_path = Path(path)
+    check_path(bag_path)
+    return Bag(bag_path)
+
+
+def check_path(bag_path: Path) -> None:
+    """The checks of :func:`open_bag` that need no MCAP reading (a directory's metadata is
+    checked when it is opened, see :func:`read_metadata`).
+
+    Raises:
+        BagError: missing, neither a directory nor a ``.mcap`` file, or an empty file.
+    """
     if not bag_path.exists():
         raise BagError(f"{bag_path}: no such bag (file or directory)")
     if bag_path.is_file():
@@ -269,7 +305,19 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
             raise BagError(f"{bag_path}: MCAP file is empty")
     elif not bag_path.is_dir():
         raise BagError(f"{bag_path}: not a bag (expected a rosbag2 directory or .mcap file)")
-    return Bag(bag_path)
+
+
+def data_files(bag_path: Path) -> list[Path]:
+    """The MCAP files of a bag: a directory's files in metadata.yaml's order, or the file.
+
+    Raises:
+        BagError: see :func:`check_path` and :func:`read_metadata`.
+    """
+    check_path(bag_path)
+    if bag_path.is_file():
+        return [bag_path]
+    info = read_metadata(bag_path)
+    return [bag_path / Path(str(name)).name for name in info["relative_file_paths"]]
 
 
 def iter_messages(
@@ -344,6 +392,10 @@ _NAN3 = (math.nan, math.nan, math.nan)
 _NAN2 = (math.nan, math.nan)
 
 
+_RUN_TOPIC = re.compile(r"^/(?P<robot>.+)/(?P<kind>ground_truth|reference|wheel_torque_cmd|"
+                        r"joint_states)$")
+
+
 def read_run(path: str | os.PathLike[str]) -> RunData:
     """Read every robot's actual and desired motion (and torques, wheel speeds) from a bag.
 
@@ -356,9 +408,107 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
       reference before it, moved forward to the ground truth's stamp with the reference's own
       velocity (first order), so the error is not inflated by the time between the two.
 
+    Reads only these topics, through the MCAP indexes, decoding whole topics at once
+    (:mod:`.run_decode`); a file without usable indexes is read record by record instead, with
+    the same results.
+
     Raises:
         BagError: see :func:`open_bag`.
     """
+    bag_path = Path(path)
+    files = data_files(bag_path)
+    run = _read_run_indexed(bag_path, files)
+    return run if run is not None else _read_run_records(bag_path)
+
+
+def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
+    """:func:`read_run` through the MCAP indexes; None when a file's indexes are unusable."""
+    from ddmr_formation_ros.bag import run_decode
+    from ddmr_formation_ros.bag.mcap_index import IndexUnusable, read_channels
+
+    decoders = {"ground_truth": run_decode.decode_actual, "reference": run_decode.decode_desired,
+                "wheel_torque_cmd": run_decode.decode_torque,
+                "joint_states": run_decode.decode_speed}
+    parts: dict[str, list[tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]]] = {}
+    try:
+        for file in files:
+            for topic, payloads in read_channels(file, lambda t: bool(_RUN_TOPIC.match(t))).items():
+                match = _RUN_TOPIC.match(topic)
+                assert match is not None
+                stamps, values = decoders[match.group("kind")](payloads)
+                log_time = payloads.log_time[payloads.size >= 12]
+                parts.setdefault(topic, []).append((log_time, stamps, values))
+    except (IndexUnusable, OSError, ValueError, IndexError):
+        return None
+    merged: dict[str, tuple[NDArray[np.int64], FloatArray]] = {}
+    for topic, segs in parts.items():
+        log_time = np.concatenate([s[0] for s in segs])
+        stamps = np.concatenate([s[1] for s in segs])
+        values = np.concatenate([s[2] for s in segs])
+        order = np.argsort(log_time, kind="stable")
+        merged[topic] = _last_per_stamp(stamps[order], values[order])
+    robots = sorted(
+        m.group("robot")
+        for topic in merged
+        if (m := _GROUND_TRUTH.match(topic)) and f"/{m.group('robot')}/reference" in merged
+    )
+    runs: dict[str, RobotRun] = {}
+    for robot in robots:
+        act_stamps, act = merged[f"/{robot}/ground_truth"]
+        ref_stamps, ref = merged[f"/{robot}/reference"]
+        common = np.intersect1d(act_stamps, ref_stamps, assume_unique=True)
+        if common.size and common.size >= act_stamps.size // 2:
+            stamps = common
+            ref_rows = np.searchsorted(ref_stamps, stamps)
+            dt = np.zeros(stamps.size)
+        else:
+            i = np.searchsorted(ref_stamps, act_stamps, side="right") - 1
+            keep = i >= 0
+            stamps, ref_rows = act_stamps[keep], i[keep]
+            dt = (stamps - ref_stamps[ref_rows]).astype(np.float64) * 1e-9
+        r = ref[ref_rows]
+        des = np.column_stack([r[:, 0] + r[:, 3] * dt, r[:, 1] + r[:, 4] * dt,
+                               r[:, 2] + r[:, 5] * dt])
+        a = act[np.searchsorted(act_stamps, stamps)]
+        runs[robot] = RobotRun(
+            name=robot,
+            stamp_ns=stamps.astype(np.int64),
+            t=stamps.astype(np.float64) * 1e-9,
+            x=a[:, 0].copy(),
+            y=a[:, 1].copy(),
+            yaw=a[:, 2].copy(),
+            xd=des[:, 0].copy(),
+            yd=des[:, 1].copy(),
+            thetad=des[:, 2].copy(),
+            torque=_at_stamps(merged.get(f"/{robot}/wheel_torque_cmd"), stamps),
+            wheel_speed=_at_stamps(merged.get(f"/{robot}/joint_states"), stamps),
+        )
+    return RunData(path=path, robots=runs)
+
+
+def _last_per_stamp(stamps: NDArray[np.int64], values: FloatArray
+                    ) -> tuple[NDArray[np.int64], FloatArray]:
+    """Sorted unique stamps and, for each, the values of the last message with that stamp."""
+    unique, first_from_end = np.unique(stamps[::-1], return_index=True)
+    return unique, values[::-1][first_from_end]
+
+
+def _at_stamps(series: tuple[NDArray[np.int64], FloatArray] | None, stamps: NDArray[np.int64]
+               ) -> FloatArray | None:
+    """A (stamps, values) series at ``stamps``, NaN where it has no such stamp; None if absent."""
+    if series is None:
+        return None
+    have, values = series
+    out = np.full((stamps.size, values.shape[1]), np.nan)
+    if have.size:
+        at = np.minimum(np.searchsorted(have, stamps), have.size - 1)
+        hit = have[at] == stamps
+        out[hit] = values[at[hit]]
+    return out
+
+
+def _read_run_records(path: Path) -> RunData:
+    """:func:`read_run` reading every record of the wanted topics (any readable bag)."""
     with open_bag(path) as bag:
         robots = sorted(
             m.group("robot")
@@ -396,7 +546,7 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
                 else:
                     w = wire.decode_joint_state(raw)[1]
                     speed[robot][stamp] = (w.speed_r, w.speed_l)
-            except wire.WireError:
+            except ValueError:  # wire.WireError, or a name that is not UTF-8
                 table = {"actual": actual, "desired": desired, "torque": torque, "speed": speed}
                 table[kind][robot][stamp] = (
                     _NAN3 if kind == "actual" else None if kind == "desired" else _NAN2

@@ -22,6 +22,27 @@ metadata record with ``serialized_metadata``, statistics, chunk and summary inde
 (names such as ``keep_last``; a YAML string in the channel, a YAML sequence in
 metadata.yaml), and the RIHS01 hashes (checked equal to the installed ``.json`` type
 descriptions).
+
+Data safety and options, as ``ros2 bag record -s mcap`` (rosbag2_cpp SequentialWriter and
+rosbag2_storage_mcap on Jazzy):
+
+* Chunks: a chunk is closed once its uncompressed content reaches ``chunk_size`` bytes
+  (default 768 KiB, the mcap C++ writer's ``DefaultChunkSize`` that rosbag2 uses; rosbags
+  itself closes at > 1 MiB) and written to the file at once, then the file is flushed. A
+  process killed at any moment therefore leaves every closed chunk complete in the file and
+  loses only the chunk being filled (``ddmr-formation reindex`` recovers the rest).
+* Splitting (``max_bag_size`` bytes, ``max_bag_duration`` s; 0 = no split): checked before
+  each message as rosbag2 does: a new file is started when the current one already holds
+  ``max_bag_size`` bytes (closed chunks; so a file exceeds the limit by at most one chunk and
+  its summary) or the message is more than ``max_bag_duration`` later than the file's first
+  message. Files are ``<dirname>_0.mcap``, ``<dirname>_1.mcap``, ...; each one is a complete
+  MCAP with every schema and channel repeated; metadata.yaml lists them all with each file's
+  start, duration and message count.
+* Compression ``zstd``: per-chunk MCAP compression, what rosbag2 does for MCAP with the
+  storage option ``compression: Zstd`` (e.g. ``--storage-preset-profile zstd_fast``);
+  metadata.yaml then says ``compression_format: ''`` and ``compression_mode: ''`` (rosbag2's
+  own file/message compression is not used: its MCAP plugin rejects message mode and
+  recommends chunk compression).
 """
 
 from __future__ import annotations
@@ -30,24 +51,39 @@ import os
 import re
 import struct
 import sys
-from collections.abc import Mapping
+from collections import defaultdict
+from collections.abc import Callable, Mapping
 from contextlib import suppress
 from functools import cache
+from importlib.metadata import version as _package_version
 from io import BytesIO
 from pathlib import Path
 from types import TracebackType
-from typing import Any, ClassVar, Protocol
+from typing import Any, Protocol
 
 import yaml
 from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.enums import CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
-from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
+from rosbags.rosbag2.storage_mcap import (
+    Channel,
+    McapWriter,
+    PendingChunk,
+    Schema,
+    write_channel,
+    write_record,
+    write_schema,
+    write_string,
+)
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ddmr_formation_ros.bag.errors import BagError
+
+if sys.version_info >= (3, 14):
+    from compression import zstd
+else:  # the zstd module rosbags uses (a dependency of rosbags)
+    from backports import zstd
 
 ROS_DISTRO = "jazzy"
 """Distribution recorded in the bag metadata."""
@@ -55,10 +91,25 @@ ROS_DISTRO = "jazzy"
 BAG_VERSION = 9
 """rosbag2 metadata version written by Jazzy."""
 
+DEFAULT_CHUNK_SIZE = 768 * 1024
+"""Default chunk size (bytes, uncompressed): mcap's ``DefaultChunkSize``, rosbag2's default."""
+
+MIN_SPLIT_SIZE = 1024
+"""Smallest ``max_bag_size`` (bytes): rosbag2_storage_mcap's ``get_minimum_split_file_size``."""
+
+COMPRESSIONS = ("none", "zstd")
+"""Chunk compressions: ``none`` or ``zstd`` (per-chunk MCAP compression)."""
+
 __all__ = [
     "BAG_VERSION",
+    "COMPRESSIONS",
+    "DEFAULT_CHUNK_SIZE",
+    "MIN_SPLIT_SIZE",
     "ROS_DISTRO",
     "BagWriter",
+    "McapFile",
+    "check_options",
+    "dump_metadata",
     "message_definition",
     "qos_yaml",
     "type_hash",
@@ -317,24 +368,124 @@ def _dump_yaml(data: object) -> str:
 _MESSAGE_RECORD = struct.Struct("<BQHIQQ").pack
 """MCAP Message record head: opcode, length, channel id, sequence, log time, publish time."""
 
-_CHUNK_SIZE = 1 << 20
-"""Close a chunk once it holds more than this many bytes (rosbags' threshold)."""
+_MAGIC = b"\x89MCAP0\r\n"
 
 
-class _JazzyMcapStorage(McapWriter):
-    """rosbags' MCAP storage writer with Jazzy's file name, channel metadata and statistics."""
+def dump_metadata(info: Mapping[str, object]) -> str:
+    """Return the text of metadata.yaml for the ``rosbag2_bagfile_information`` map ``info``."""
+    return _dump_yaml({"rosbag2_bagfile_information": dict(info)})
+
+
+def check_options(
+    max_bag_size: int,
+    max_bag_duration: float,
+    chunk_size: int,
+    compression: str,
+    label: Callable[[str], str] = str,
+) -> None:
+    """Validate the recording options (see :class:`BagWriter`).
+
+    Args:
+        label: how the message names an option, e.g. ``lambda n: f"--{n}"``.
+
+    Raises:
+        BagError: a value is out of range; one line naming the option.
+    """
+
+    def is_int(value: object) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool)
+
+    if not is_int(max_bag_size) or max_bag_size < 0:
+        raise BagError(f"{label('max_bag_size')} must be an integer >= 0 (bytes), "
+                       f"got {max_bag_size!r}")
+    if 0 < max_bag_size < MIN_SPLIT_SIZE:
+        raise BagError(f"{label('max_bag_size')} must be 0 (no split) or at least "
+                       f"{MIN_SPLIT_SIZE} bytes, got {max_bag_size}")
+    if (
+        isinstance(max_bag_duration, bool)
+        or not isinstance(max_bag_duration, (int, float))
+        or not 0 <= max_bag_duration < float("inf")
+    ):
+        raise BagError(f"{label('max_bag_duration')} must be a finite number >= 0 (s), "
+                       f"got {max_bag_duration!r}")
+    if not is_int(chunk_size) or chunk_size < 1:
+        raise BagError(f"{label('chunk_size')} must be an integer >= 1 (bytes), "
+                       f"got {chunk_size!r}")
+    if compression not in COMPRESSIONS:
+        raise BagError(f"{label('compression')} must be one of {', '.join(COMPRESSIONS)}, "
+                       f"got {compression!r}")
+
+
+class McapFile(McapWriter):
+    """One MCAP data file as rosbags writes it (profile ``ros2``, chunked, indexed, summary).
+
+    rosbags' ``McapWriter`` with: the file name chosen by the caller, a chunk size option
+    (bytes of uncompressed chunk content), zstd or no chunk compression, a flush after every
+    chunk (so a killed process leaves only complete chunks behind), and Jazzy's channel
+    metadata. Also used by ``reindex`` to rewrite a recovered file record by record.
+    """
 
     serialized_metadata: str | None = None
-    """Set by :class:`_JazzyWriter` before close: the ``rosbag2`` metadata record's text."""
+    """Set before close: the ``rosbag2`` metadata record's text (rosbag2's serialized metadata)."""
 
-    def __init__(self, path: Path, compression: CompressionMode) -> None:
-        """Open ``<path>/<name>_0.mcap`` (rosbags opens ``<name>.mcap``; its fd follows)."""
-        super().__init__(path, compression)
-        final = path / f"{path.name}_0.mcap"
-        self.path.rename(final)
-        self.path = final
+    def __init__(
+        self,
+        file: Path,
+        compression: str = "none",
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        library: str | None = None,
+    ) -> None:
+        """Create ``file`` (must not exist) and write the MCAP magic and header.
 
-    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        Args:
+            file: the ``.mcap`` file to create.
+            compression: ``none`` or ``zstd`` (per chunk).
+            chunk_size: close a chunk once its uncompressed content holds this many bytes.
+            library: the header's library string (default ``rosbags-<version>``, as rosbags).
+
+        Raises:
+            OSError: the file exists or cannot be created.
+        """
+        self.path = file
+        self.bio = file.open("xb")
+        self.bio.write(_MAGIC)
+        header = BytesIO()
+        write_string(header, "ros2")
+        write_string(header, library or f"rosbags-{_package_version('rosbags')}")
+        write_record(self.bio, 0x01, header)
+        self.bio.flush()  # a file killed before its first chunk still starts as MCAP
+        self.schemas: list[Schema] = []
+        self.channels: list[Channel] = []
+        self.chunks: list[BytesIO] = []
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        if compression == "zstd":
+            self.compression = "zstd"
+            self.compressor = zstd.compress
+        else:
+            self.compression = ""
+            self.compressor = bytes
+        self.message_start_time = 2**63 - 1
+        self.message_end_time = 0
+        self.channel_stats: dict[int, int] = {}
+        self.chunk_size = chunk_size
+        self.file_size = self.bio.tell()
+        """Bytes written to the file so far (header and closed chunks), as rosbag2 counts."""
+
+    # ---------------------------------------------------------------- schemas and channels
+
+    def add_schema(self, name: str, encoding: str, data: str) -> None:
+        """Add a schema (id = its position + 1) into the pending chunk."""
+        schema = Schema(len(self.schemas) + 1, name, encoding, data)
+        self.schemas.append(schema)
+        write_schema(self.chunk.bio, schema)
+
+    def add_channel(self, channel: Channel) -> None:
+        """Add a channel (its schema, by type name, added before) into the pending chunk."""
+        self.channels.append(channel)
+        self.channel_stats[channel.id] = 0
+        write_channel(self.chunk.bio, channel, self.schemas)
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str = "") -> None:
         """Add the channel with ``offered_qos_profiles`` and ``topic_type_hash`` metadata."""
         del offered_qos_profiles  # rosbags' text has sorted keys; write rosbag2's order
         ext = connection.ext
@@ -344,45 +495,64 @@ class _JazzyMcapStorage(McapWriter):
         write_string(metadata, _qos_text(qos))
         write_string(metadata, "topic_type_hash")
         write_string(metadata, connection.digest)
-        channel = Channel(
-            connection.id,
-            connection.msgtype,
-            connection.topic,
-            getattr(ext, "serialization_format", "cdr"),
-            metadata.getvalue(),
+        self.add_channel(
+            Channel(
+                connection.id,
+                connection.msgtype,
+                connection.topic,
+                getattr(ext, "serialization_format", "cdr"),
+                metadata.getvalue(),
+            )
         )
-        self.channels.append(channel)
-        self.channel_stats[connection.id] = 0
-        write_channel(self.chunk.bio, channel, self.schemas)
+
+    # ------------------------------------------------------------------------- messages
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Append one Message record to the pending chunk; the same bytes as rosbags writes.
+        """Append one Message record (log time ``timestamp`` int ns) to the pending chunk.
 
-        rosbags builds each record through a BytesIO and five int.to_bytes calls; one
-        struct.pack does the same in a fraction of the time. Sequence 0, publish time = log
-        time, as rosbags writes them.
+        The same bytes as rosbags writes (sequence 0, publish time = log time); rosbags builds
+        each record through a BytesIO and five int.to_bytes calls, one struct.pack does the
+        same in a fraction of the time.
         """
+        self.write_message(connection.id, timestamp, timestamp, 0, data)
+
+    def write_message(
+        self,
+        channel_id: int,
+        log_time: int,
+        publish_time: int,
+        sequence: int,
+        data: bytes | memoryview,
+    ) -> None:
+        """Append one Message record (times in int ns) to the pending chunk."""
         chunk = self.chunk
-        if timestamp < chunk.message_start_time:
-            chunk.message_start_time = timestamp
-        if timestamp > chunk.message_end_time:
-            chunk.message_end_time = timestamp
-        if timestamp < self.message_start_time:
-            self.message_start_time = timestamp
-        if timestamp > self.message_end_time:
-            self.message_end_time = timestamp
-        channel_id = connection.id
+        if log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        if log_time < self.message_start_time:
+            self.message_start_time = log_time
+        if log_time > self.message_end_time:
+            self.message_end_time = log_time
         self.channel_stats[channel_id] += 1
         bio = chunk.bio
         offset = bio.tell()
-        chunk.msgs[channel_id].append((timestamp, offset))
-        bio.write(_MESSAGE_RECORD(0x05, 22 + len(data), channel_id, 0, timestamp, timestamp))
+        chunk.msgs[channel_id].append((log_time, offset))
+        bio.write(
+            _MESSAGE_RECORD(0x05, 22 + len(data), channel_id, sequence, log_time, publish_time)
+        )
         bio.write(data)
-        if bio.tell() > _CHUNK_SIZE:
+        if offset + 31 + len(data) >= self.chunk_size:
             self.close_chunk()
 
-    def close(self, version: int, metadata: str) -> None:
-        """Finish the file; the metadata record gets Jazzy's text; empty bags get start 0."""
+    def close_chunk(self) -> None:
+        """Write the pending chunk and its message indexes, then flush them to the OS."""
+        super().close_chunk()
+        self.bio.flush()
+        self.file_size = self.bio.tell()
+
+    def close(self, version: int = BAG_VERSION, metadata: str = "") -> None:
+        """Finish the file; the metadata record gets Jazzy's text; empty files get start 0."""
         if not any(self.channel_stats.values()):
             self.message_start_time = 0
             self.chunk.message_start_time = 0
@@ -390,30 +560,124 @@ class _JazzyMcapStorage(McapWriter):
         super().close(version, text)
 
 
-class _JazzyWriter(Writer):
-    """rosbags' rosbag2 writer using :class:`_JazzyMcapStorage` and Jazzy's metadata.yaml."""
+def _file_name(path: Path, index: int) -> Path:
+    """Data file ``index`` of bag directory ``path``: ``<path>/<name>_<index>.mcap``."""
+    return path / f"{path.name}_{index}.mcap"
 
-    STORAGE_PLUGINS: ClassVar[Mapping[StoragePlugin, type[Any]]] = {
-        **Writer.STORAGE_PLUGINS,
-        StoragePlugin.MCAP: _JazzyMcapStorage,
-    }
+
+class _FileInfo:
+    """Start, end and message count of one data file (log times in int ns)."""
+
+    __slots__ = ("count", "end", "name", "start")
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.start = 2**63 - 1
+        self.end = 0
+        self.count = 0
+
+    def entry(self) -> dict[str, object]:
+        """The file's entry in metadata.yaml ``files``, as rosbag2 writes it."""
+        count = self.count
+        return {
+            "path": self.name,
+            "starting_time": {"nanoseconds_since_epoch": self.start if count else 2**63 - 1},
+            "duration": {"nanoseconds": max(0, self.end - self.start) if count else 0},
+            "message_count": count,
+        }
+
+
+class _JazzyWriter(Writer):
+    """rosbags' rosbag2 writer with Jazzy's files and metadata.yaml, split as rosbag2 splits."""
+
+    def __init__(
+        self,
+        path: Path,
+        max_bag_size: int,
+        max_bag_duration_ns: int,
+        chunk_size: int,
+        compression: str,
+    ) -> None:
+        """Prepare the bag ``path`` (created by :meth:`open`); options as :class:`BagWriter`."""
+        super().__init__(path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self.max_bag_size = max_bag_size
+        self.max_bag_duration_ns = max_bag_duration_ns
+        self.chunk_size = chunk_size
+        self.chunk_compression = compression
+        self._split_check = bool(max_bag_size or max_bag_duration_ns)
+        self.files: list[_FileInfo] = []
+
+    def open(self) -> None:
+        """Create the directory and the first data file ``<dir>/<dir>_0.mcap``.
+
+        Raises:
+            WriterError: the directory exists.
+            OSError: it cannot be created.
+        """
+        try:
+            self.path.mkdir(mode=0o755, parents=True)
+        except FileExistsError:
+            raise WriterError(f"{self.path} exists already, not overwriting.") from None
+        storage = McapFile(_file_name(self.path, 0), self.chunk_compression, self.chunk_size)
+        self.storage = storage
+        self.files = [_FileInfo(storage.path.name)]
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         """Write one message; the caller (BagWriter) guarantees ``connection`` is this bag's.
 
         rosbags' version also looks the connection up in a list on every call.
         """
+        info = self.files[-1]
+        if self._split_check and info.count and self._should_split(info, timestamp):
+            info = self._split()
         storage = self.storage
         assert storage is not None
         storage.write(connection, timestamp, data)
         self.counts[connection.id] += 1
+        info.count += 1
+        if timestamp < info.start:
+            info.start = timestamp
+        if timestamp > info.end:
+            info.end = timestamp
         if timestamp < self.min_timestamp:
             self.min_timestamp = timestamp
         if timestamp > self.max_timestamp:
             self.max_timestamp = timestamp
 
-    def _metadata(self, file_name: str) -> dict[str, object]:
+    def _should_split(self, info: _FileInfo, timestamp: int) -> bool:
+        """rosbag2's should_split_bagfile: size reached, or duration exceeded."""
+        storage = self.storage
+        assert isinstance(storage, McapFile)
+        if self.max_bag_size and storage.file_size >= self.max_bag_size:
+            return True
+        return bool(self.max_bag_duration_ns) and timestamp - info.start > self.max_bag_duration_ns
+
+    def _split(self) -> _FileInfo:
+        """Finish the current file and continue in the next, with every schema and channel."""
+        storage = self.storage
+        assert isinstance(storage, McapFile)
+        storage.serialized_metadata = _dump_yaml(self._metadata()).rstrip("\n")
+        storage.close()
+        nxt = McapFile(
+            _file_name(self.path, len(self.files)), self.chunk_compression, self.chunk_size
+        )
+        for schema in storage.schemas:
+            nxt.add_schema(schema.name, schema.encoding, schema.data)
+        for channel in storage.channels:
+            nxt.add_channel(channel)
+        self.storage = nxt
+        info = _FileInfo(nxt.path.name)
+        self.files.append(info)
+        return info
+
+    @property
+    def file_paths(self) -> list[Path]:
+        """The data files written so far, in order."""
+        return [self.path / f.name for f in self.files]
+
+    def _metadata(self, file_name: str | None = None) -> dict[str, object]:
         """Return the bag metadata as rosbag2's YAML encoder orders it (BagMetadata)."""
+        del file_name  # every file is listed
         count = sum(self.counts.values())
         start = self.min_timestamp if count else 2**63 - 1
         duration = max(0, self.max_timestamp - self.min_timestamp) if count else 0
@@ -440,15 +704,8 @@ class _JazzyWriter(Writer):
             ],
             "compression_format": "",
             "compression_mode": "",
-            "relative_file_paths": [file_name],
-            "files": [
-                {
-                    "path": file_name,
-                    "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": duration},
-                    "message_count": count,
-                }
-            ],
+            "relative_file_paths": [f.name for f in self.files],
+            "files": [f.entry() for f in self.files],
             "custom_data": dict(self.custom_data) or None,
             "ros_distro": ROS_DISTRO,
         }
@@ -456,12 +713,12 @@ class _JazzyWriter(Writer):
     def close(self) -> None:
         """Finish the MCAP file and write metadata.yaml (atomically) as Jazzy does."""
         storage = self.storage
-        assert isinstance(storage, _JazzyMcapStorage)
-        metadata = self._metadata(storage.path.name)
+        assert isinstance(storage, McapFile)
+        metadata = self._metadata()
         storage.serialized_metadata = _dump_yaml(metadata).rstrip("\n")
         super().close()  # writes rosbags' metadata.yaml, replaced right below
         tmp = self.metapath.with_suffix(".yaml.tmp")
-        tmp.write_text(_dump_yaml({"rosbag2_bagfile_information": metadata}), "utf-8")
+        tmp.write_text(dump_metadata(metadata), "utf-8")
         tmp.replace(self.metapath)
 
 
@@ -486,30 +743,54 @@ def _check_target(path: Path) -> None:
 
 
 class BagWriter:
-    """A rosbag2 bag (metadata.yaml + ``<name>_0.mcap``) as Jazzy's ``ros2 bag record`` writes.
+    """A rosbag2 bag (metadata.yaml + ``<name>_0.mcap`` ...) as Jazzy's ``ros2 bag record``.
 
     Usage::
 
-        with BagWriter("runs/circle") as bag:
+        with BagWriter("runs/circle", max_bag_duration=30.0, compression="zstd") as bag:
             odom = bag.add_topic("/robot1/odom", "nav_msgs/msg/Odometry", qos)
             bag.write(odom, stamp_ns, serialize_message(msg))
 
     The bag is opened on construction. ``close()`` (also run when the ``with`` block raises)
-    finishes the MCAP summary and writes metadata.yaml, so the bag stays readable. Not
-    thread-safe: call it from one thread.
+    finishes the MCAP summary and writes metadata.yaml, so the bag stays readable. A process
+    killed before ``close()`` leaves every closed chunk on disk (see the module docstring;
+    ``ddmr-formation reindex`` recovers such a bag). Not thread-safe: call it from one thread.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        """Create the bag directory ``path`` and its MCAP file.
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        max_bag_size: int = 0,
+        max_bag_duration: float = 0.0,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        compression: str = "none",
+    ) -> None:
+        """Create the bag directory ``path`` and its first MCAP file.
+
+        Args:
+            path: the bag directory to create (must not exist, or be an empty directory).
+            max_bag_size: start a new file once the current one holds this many bytes
+                (``ros2 bag record --max-bag-size``); 0 = no split, else >= 1024.
+            max_bag_duration: start a new file for a message more than this many seconds
+                (log time) after the current file's first message (``--max-bag-duration``);
+                0 = no split.
+            chunk_size: bytes of uncompressed content at which a chunk is closed and written.
+            compression: ``none`` or ``zstd`` (per-chunk MCAP compression).
 
         Raises:
-            BagError: ``path`` exists and is not an empty directory (nothing is created), or
-                it cannot be created.
+            BagError: an option is out of range, ``path`` exists and is not an empty directory
+                (nothing is created), or it cannot be created.
         """
+        check_options(max_bag_size, max_bag_duration, chunk_size, compression)
         self.path = Path(path)
         _check_target(self.path)
         self._writer = _JazzyWriter(
-            self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP
+            self.path,
+            max_bag_size,
+            round(max_bag_duration * 1e9),
+            chunk_size,
+            compression,
         )
         try:
             self._writer.open()
@@ -522,8 +803,13 @@ class BagWriter:
 
     @property
     def mcap_path(self) -> Path:
-        """Path of the MCAP data file, ``<path>/<name>_0.mcap``."""
-        return self.path / f"{self.path.name}_0.mcap"
+        """Path of the first MCAP data file, ``<path>/<name>_0.mcap``."""
+        return _file_name(self.path, 0)
+
+    @property
+    def mcap_paths(self) -> list[Path]:
+        """Paths of every MCAP data file written so far, in order."""
+        return self._writer.file_paths
 
     @property
     def topics(self) -> dict[str, str]:

@@ -19,7 +19,7 @@ EXIT_INTERRUPTED = 130
 
 # Further subcommands, one module each under cli/, each with ``register(subparsers)`` that adds
 # its parser and sets ``func`` (a function of the parsed args returning the exit status).
-_COMMAND_MODULES: tuple[str, ...] = ()
+_COMMAND_MODULES: tuple[str, ...] = ("plot", "play", "reindex", "bag_commands")
 
 
 class CliError(Exception):
@@ -61,6 +61,26 @@ def _settings(args: argparse.Namespace):
     return settings
 
 
+def _bag_options(args: argparse.Namespace) -> dict:
+    """BagWriter keyword options from --max-bag-size, --max-bag-duration, --chunk-size and
+    --compression (only those given), checked; a bad value is a BagError naming the option."""
+    from ..bag.writer import DEFAULT_CHUNK_SIZE, check_options
+
+    given = {
+        name: getattr(args, name)
+        for name in ("max_bag_size", "max_bag_duration", "chunk_size", "compression")
+        if getattr(args, name, None) is not None
+    }
+    check_options(
+        given.get("max_bag_size", 0),
+        given.get("max_bag_duration", 0.0),
+        given.get("chunk_size", DEFAULT_CHUNK_SIZE),
+        given.get("compression", "none"),
+        label=lambda name: "--" + name.replace("_", "-"),
+    )
+    return given
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from ..analysis import metrics_from_bag
     from ..core.metrics import format_table
@@ -68,7 +88,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     out = Path(args.out)
-    simulate(settings, out, show_progress=not args.quiet)
+    simulate(settings, out, show_progress=not args.quiet, bag_options=_bag_options(args))
     print(f"bag: {out}")
     print(format_table(metrics_from_bag(out)))
     return 0
@@ -94,7 +114,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
     bag = None if args.no_bag else Path(args.bag or _default_bag(settings.scenario.name))
     if bag is not None and bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
         raise CliError(f"{bag}: exists and is not empty; choose a new bag path")
-    result = launch(settings, params_file.resolve(), overrides, bag, args.only or (),
+    # The recorder's own parameters (bag.*) go to bag_recorder_node only (launcher.graph).
+    recorder = {f"bag.{name}": value for name, value in _bag_options(args).items()}
+    result = launch(settings, params_file.resolve(), {**overrides, **recorder}, bag,
+                    args.only or (),
                     show_progress=not args.quiet, composed=args.composed)
     if result.code != 0:
         if bag is not None and bag.exists():
@@ -106,12 +129,28 @@ def cmd_launch(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_metrics(args: argparse.Namespace) -> int:
+def _bag_metrics(bag: str):
+    """Metrics of a bag that has robots; CliError naming the bag if it has none."""
     from ..analysis import metrics_from_bag
-    from ..core.metrics import format_table
 
-    m = metrics_from_bag(Path(args.bag))
-    if args.json:
+    m = metrics_from_bag(Path(bag))
+    if not m.robots:
+        raise CliError(f"{bag}: no robot in the bag (no /<robot>/ground_truth with "
+                       "/<robot>/reference)")
+    return m
+
+
+def cmd_metrics(args: argparse.Namespace) -> int:
+    from ..core.metrics import compare_json, format_comparison, format_table
+
+    m = _bag_metrics(args.bag)
+    if args.compare is not None:
+        other = _bag_metrics(args.compare)
+        if args.json:
+            print(json.dumps(compare_json(m, other, args.bag, args.compare), indent=2))
+        else:
+            print(format_comparison(m, other, args.bag, args.compare))
+    elif args.json:
         print(json.dumps(m.to_json(), indent=2))
     else:
         print(format_table(m))
@@ -133,6 +172,19 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
                    help="override one parameter, e.g. -p controller.kp:=400.0 (repeatable)")
 
 
+def _add_bag_args(p: argparse.ArgumentParser) -> None:
+    """Options of the bag written, as ``ros2 bag record`` names them."""
+    p.add_argument("--max-bag-size", type=int, metavar="BYTES",
+                   help="split: start a new file once the current one holds BYTES (0 = no split)")
+    p.add_argument("--max-bag-duration", type=float, metavar="SECONDS",
+                   help="split: start a new file every SECONDS of log time (0 = no split)")
+    p.add_argument("--chunk-size", type=int, metavar="BYTES",
+                   help="MCAP chunk size, uncompressed (default 786432); a crash loses at most "
+                        "the chunk being filled")
+    p.add_argument("--compression", choices=("none", "zstd"),
+                   help="MCAP chunk compression (default none)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -145,6 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p)
     p.add_argument("--out", required=True, help="bag directory to create (must not hold a bag)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    _add_bag_args(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("launch", help="run a scenario through the ROS 2 graph, record a bag")
@@ -157,11 +210,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", action="append", metavar="PART",
                    help="start only this part (a robot name, planner or recorder); repeatable")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    _add_bag_args(p)
     p.set_defaults(func=cmd_launch)
 
     p = sub.add_parser("metrics", help="tracking and formation metrics of a bag")
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--compare", metavar="BAG2",
+                   help="a second bag: both runs side by side with the ratio BAG2/BAG")
     p.set_defaults(func=cmd_metrics)
 
     for name in _COMMAND_MODULES:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -70,15 +71,29 @@ class Metrics:
         return math.sqrt(sum(e.rms_error**2 for e in self.edges) / len(self.edges))
 
     def to_json(self) -> dict:
-        """The JSON shape of shared/INTERFACES.md: {'robots': {name: {...}}, 'formation': ...}."""
-        return {
+        """The JSON shape of shared/INTERFACES.md: {'robots': {name: {...}}, 'formation': ...}.
+
+        A value that is not a finite number (a robot without samples) is null.
+        """
+        return _finite_or_null({
             "robots": {name: asdict(m) for name, m in self.robots.items()},
             "formation": {
                 "max_edge_error": self.max_edge_error,
                 "rms_edge_error": self.rms_edge_error,
                 "edges": [asdict(e) for e in self.edges],
             },
-        }
+        })
+
+
+def _finite_or_null(value: Any) -> Any:
+    """``value`` with every NaN or infinite float replaced by None (JSON has neither)."""
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite_or_null(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -103,6 +118,9 @@ def robot_metrics(
     xd: np.ndarray, yd: np.ndarray, thd: np.ndarray,
 ) -> RobotMetrics:
     """Tracking metrics of one robot from aligned samples, shape (K,) each."""
+    if t.size == 0:  # no sample: nothing measured (NaN, and null in JSON)
+        nan = math.nan
+        return RobotMetrics(nan, nan, nan, nan, None, nan, nan, 0)
     ex, ey = xd - x, yd - y
     e = np.hypot(ex, ey)
     eh = np.abs(wrap_angle(thd - yaw))
@@ -155,4 +173,106 @@ def format_table(m: Metrics) -> str:
         for e in m.edges:
             lines.append(f"{e.a + '-' + e.b:<20} {e.rms_error:>14.3e} {e.max_error:>14.3e}")
         lines.append(f"{'formation':<20} {m.rms_edge_error:>14.3e} {m.max_edge_error:>14.3e}")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- comparison
+
+COMPARED: tuple[tuple[str, str], ...] = (
+    ("mse_x", "MSE e_x (m^2)"),
+    ("mse_y", "MSE e_y (m^2)"),
+    ("rmse", "RMSE (m)"),
+    ("max_abs_error", "max |e| (m)"),
+    ("settling_time", "settling (s)"),
+    ("rms_heading_error", "RMS heading (rad)"),
+    ("max_heading_error", "max heading (rad)"),
+)
+"""Per-robot figures a comparison shows: (RobotMetrics field, label with unit)."""
+
+
+def ratio(a: float | None, b: float | None) -> float | None:
+    """b / a, the second run against the first: None when either is missing or not finite,
+    or a is 0 while b is not (1.0 when both are 0)."""
+    if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)):
+        return None
+    if a == 0.0:
+        return 1.0 if b == 0.0 else None
+    return b / a
+
+
+def _edge_key(e: EdgeMetrics) -> str:
+    return f"{e.a}-{e.b}"
+
+
+def compare_json(a: Metrics, b: Metrics, label_a: str, label_b: str) -> dict:
+    """Both runs in the JSON shape of :meth:`Metrics.to_json` (under 'a' and 'b', each with
+    its 'bag') and the ratios b / a of every figure under 'ratio' (null where undefined;
+    robots and edges only in one run are left out of 'ratio')."""
+    robots = {}
+    for name in (n for n in a.robots if n in b.robots):
+        ra, rb = asdict(a.robots[name]), asdict(b.robots[name])
+        robots[name] = {key: ratio(ra[key], rb[key]) for key, _ in COMPARED}
+    edges_b = {_edge_key(e): e for e in b.edges}
+    edges = {}
+    for e in a.edges:
+        if (other := edges_b.get(_edge_key(e))) is not None:
+            edges[_edge_key(e)] = {"rms_error": ratio(e.rms_error, other.rms_error),
+                                   "max_error": ratio(e.max_error, other.max_error)}
+    return _finite_or_null({
+        "a": {"bag": label_a, **a.to_json()},
+        "b": {"bag": label_b, **b.to_json()},
+        "ratio": {
+            "robots": robots,
+            "formation": {
+                "max_edge_error": ratio(a.max_edge_error, b.max_edge_error),
+                "rms_edge_error": ratio(a.rms_edge_error, b.rms_edge_error),
+                "edges": edges,
+            },
+        },
+    })
+
+
+def _cell(value: float | None, key: str) -> str:
+    if value is None or not math.isfinite(value):
+        return "never" if key == "settling_time" and value is None else "-"
+    return f"{value:.2f}" if key == "settling_time" else f"{value:.4e}"
+
+
+def _ratio_cell(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3g}"
+
+
+def format_comparison(a: Metrics, b: Metrics, label_a: str, label_b: str) -> str:
+    """Two runs side by side: per robot and figure the value of A, of B, and B/A; then the
+    formation's edge errors the same way. Robots in one run only show '-' for the other."""
+    lines = [f"A: {label_a}", f"B: {label_b}", ""]
+    head = f"{'robot':<10} {'metric':<18} {'A':>12} {'B':>12} {'B/A':>9}"
+    lines += [head, "-" * len(head)]
+    names = list(a.robots) + [n for n in b.robots if n not in a.robots]
+    for name in names:
+        ra, rb = a.robots.get(name), b.robots.get(name)
+        for key, label in COMPARED:
+            va = getattr(ra, key) if ra is not None else math.nan
+            vb = getattr(rb, key) if rb is not None else math.nan
+            lines.append(
+                f"{name:<10} {label:<18} {_cell(va, key):>12} {_cell(vb, key):>12} "
+                f"{_ratio_cell(ratio(va, vb)):>9}"
+            )
+    edges_b = {_edge_key(e): e for e in b.edges}
+    keys = [_edge_key(e) for e in a.edges] + [k for k in edges_b if k not in
+                                              {_edge_key(e) for e in a.edges}]
+    if keys:
+        edges_a = {_edge_key(e): e for e in a.edges}
+        lines += ["", f"{'edge':<20} {'metric':<8} {'A':>12} {'B':>12} {'B/A':>9}"]
+        rows = [(k, edges_a.get(k), edges_b.get(k)) for k in keys]
+        for k, ea, eb in rows:
+            for field, label in (("rms_error", "RMS (m)"), ("max_error", "max (m)")):
+                va = getattr(ea, field) if ea is not None else math.nan
+                vb = getattr(eb, field) if eb is not None else math.nan
+                lines.append(f"{k:<20} {label:<8} {_cell(va, field):>12} {_cell(vb, field):>12} "
+                             f"{_ratio_cell(ratio(va, vb)):>9}")
+        for label, va, vb in (("RMS (m)", a.rms_edge_error, b.rms_edge_error),
+                              ("max (m)", a.max_edge_error, b.max_edge_error)):
+            lines.append(f"{'formation':<20} {label:<8} {_cell(va, ''):>12} {_cell(vb, ''):>12} "
+                         f"{_ratio_cell(ratio(va, vb)):>9}")
     return "\n".join(lines)

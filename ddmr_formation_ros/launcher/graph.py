@@ -19,6 +19,9 @@ NODE_MODULES = {
     "formation_container": "ddmr_formation_ros.nodes.container",
 }
 
+RECORDER_PARAMS = ("bag.max_bag_size", "bag.max_bag_duration", "bag.chunk_size", "bag.compression")
+"""Recorder options that ``launch`` passes to bag_recorder_node (``bag.path`` is its own)."""
+
 
 @dataclass(frozen=True, slots=True)
 class NodeSpec:
@@ -69,14 +72,23 @@ def graph_nodes(
     ``only`` selects a subset for running the graph across hosts: robot names (their plant and
     controller), ``planner`` and ``recorder``; empty means everything. ``composed`` puts the
     planner, controllers and plants into one ``formation_container`` process (the recorder
-    keeps its own, so it runs on the other core).
+    keeps its own, so it runs on the other core). Overrides named ``bag.*`` (the recorder's
+    own parameters, :data:`RECORDER_PARAMS`: ``bag.max_bag_size`` bytes,
+    ``bag.max_bag_duration`` s, ``bag.chunk_size`` bytes, ``bag.compression``) go to the
+    recorder only; the other nodes get the scenario's parameters.
     """
     want = set(only)
-    params = dict(overrides)
+    params = {k: v for k, v in overrides.items() if not k.startswith("bag.")}
     params["graph.record"] = bag is not None
     out: list[NodeSpec] = []
     if bag is not None and (not want or "recorder" in want):
         rec = {"bag.path": str(bag), "scenario.time_mode": settings.scenario.time_mode}
+        for name, value in overrides.items():
+            if name.startswith("bag."):
+                if name not in RECORDER_PARAMS:
+                    known = ", ".join(RECORDER_PARAMS)
+                    raise ValueError(f"{name}: not a recorder parameter ({known})")
+                rec[name] = value
         out.append(NodeSpec("bag_recorder_node", "", rec))
     if composed:
         parts = [p for p in ("planner", *settings.robots) if not want or p in want]

@@ -20,6 +20,7 @@ import signal
 import struct
 import sys
 import time
+from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -30,7 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from .. import protocol as proto
 from ..bag.errors import BagError
-from ..bag.writer import BagWriter, qos_yaml
+from ..bag.writer import DEFAULT_CHUNK_SIZE, BagWriter, check_options, qos_yaml
 
 _TIME = struct.Struct("<iI")
 # Offset of the first builtin_interfaces/Time in the CDR payload, after the 4-byte encapsulation
@@ -64,6 +65,23 @@ class BagRecorderNode(Node):
             "bag.exclude", "^/(rosout|parameter_events)$", "Regex of topics not to record"
         )
         mode = self._param("scenario.time_mode", "lockstep", "lockstep: log time = sim time")
+        max_size = self._number(
+            "bag.max_bag_size", 0,
+            "Start a new bag file once the current one holds this many bytes (0 = no split)",
+        )
+        max_duration = self._number(
+            "bag.max_bag_duration", 0.0,
+            "Start a new bag file for a message this many seconds after the file's first "
+            "(log time; 0 = no split)",
+        )
+        chunk_size = self._number(
+            "bag.chunk_size", DEFAULT_CHUNK_SIZE,
+            "Close and write an MCAP chunk once it holds this many bytes (uncompressed); "
+            "a crash loses at most the chunk being filled",
+        )
+        compression = self._param(
+            "bag.compression", "none", "MCAP chunk compression: none or zstd"
+        )
         if not path:
             raise BagError("parameter 'bag.path' is required (the bag directory to create)")
         try:
@@ -71,7 +89,10 @@ class BagRecorderNode(Node):
         except re.error as exc:
             raise BagError(f"parameter 'bag.exclude': not a regular expression: {exc}") from None
         self.lockstep = mode == "lockstep"
-        self.bag = BagWriter(path)
+        check_options(max_size, max_duration, chunk_size, compression,
+                      label=lambda name: f"parameter 'bag.{name}'")
+        self.bag = BagWriter(path, max_bag_size=max_size, max_bag_duration=max_duration,
+                             chunk_size=chunk_size, compression=compression)
         self.subs: dict[str, object] = {}
         self._takers: list[tuple] = []
         self.clock_ns = 0
@@ -82,6 +103,21 @@ class BagRecorderNode(Node):
     def _param(self, name: str, default: str, description: str) -> str:
         descriptor = ParameterDescriptor(description=description)
         return str(self.declare_parameter(name, default, descriptor).value)
+
+    def _number(self, name: str, default: int | float, description: str) -> Any:
+        """Declare a numeric parameter; 3 is accepted for 3.0 and 1e6 for 1000000.
+
+        Any other type is returned as is, for :func:`check_options` to reject by name.
+        """
+        descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
+        value = self.declare_parameter(name, default, descriptor).value
+        if isinstance(value, bool):
+            return value
+        if isinstance(default, float) and isinstance(value, int):
+            return float(value)
+        if isinstance(default, int) and isinstance(value, float) and value.is_integer():
+            return int(value)
+        return value
 
     def discover(self) -> None:
         """Subscribe to every new topic that has a publisher."""

@@ -1,0 +1,50 @@
+"""``ddmr-formation info`` and ``ddmr-formation export``: looking into a bag.
+
+``info BAG [--json]`` describes a bag as ``ros2 bag info`` does, from metadata.yaml or the MCAP
+summary, never reading the messages; ``export BAG --csv DIR [--topics T ...]`` writes one CSV
+per topic. Bad input ends as every subcommand's does: one line on stderr, exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+__all__ = ["cmd_export", "cmd_info", "register"]
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Print the bag's files, size, storage, distribution, times, counts and topics."""
+    from ..bag.info import bag_info, format_info
+
+    info = bag_info(Path(args.bag))
+    print(json.dumps(info.to_json(), indent=2) if args.json else format_info(info))
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write one CSV per topic into a new directory; print what was written."""
+    from ..bag.export import export_csv
+
+    result = export_csv(Path(args.bag), Path(args.csv), args.topics)
+    for topic, (name, rows) in result.files.items():
+        print(f"{topic}: {result.directory / name} ({rows} rows)")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``info`` and ``export`` subcommands to the ``ddmr-formation`` parser."""
+    p = subparsers.add_parser("info", help="what a bag holds (like ros2 bag info)")
+    p.add_argument("bag", help="bag directory (or .mcap file)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=cmd_info)
+
+    p = subparsers.add_parser("export", help="export a bag's topics to CSV, one file per topic")
+    p.add_argument("bag", help="bag directory (or .mcap file)")
+    p.add_argument("--csv", required=True, metavar="DIR",
+                   help="directory to create for the CSV files (must not exist or be empty)")
+    p.add_argument("--topics", nargs="+", metavar="T",
+                   help="only these topics (default: every topic)")
+    p.set_defaults(func=cmd_export)
