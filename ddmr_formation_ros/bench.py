@@ -65,6 +65,10 @@ def _graph(settings: Settings, params_file: Path, overrides: dict, tmp: Path, na
 
 
 _CATEGORIES = (
+    ("start-up (imports, node creation)",
+     lambda f, n: f.startswith("<frozen") or n in ("<built-in method marshal.loads>",
+                                                   "<built-in method builtins.exec>")
+     or "_imp." in n or "importlib" in f or "declare_parameter" in n),
     ("compute (core numerics)", lambda f, n: "/ddmr_formation_ros/core/" in f),
     ("messages (wire encode/decode, bag write)",
      lambda f, n: any(k in f for k in ("/wire.py", "/protocol.py", "/conversions.py", "/bag/"))),
@@ -143,6 +147,19 @@ def run_bench(args: argparse.Namespace) -> int:
     if getattr(args, "profile", False):
         for composed in (False, True):
             print(profile_graph(settings, params_file.resolve(), overrides, composed))
+    numerics = 1e3 * settings.scenario.control_period / statistics.median(
+        rows["offline, numerics only"])
+    offline = 1e3 * settings.scenario.control_period / statistics.median(
+        rows["offline, simulate (bag written)"])
+    print()
+    print("where the wall time of one 10 ms step goes (from the medians above):")
+    print(f"  compute (plants, planner, controllers)          {numerics:7.3f} ms")
+    print(f"  messages (encode, decode, bag write)            {offline - numerics:7.3f} ms")
+    for label in ("graph, one process per node", "graph, composed"):
+        if label in rows:
+            graph = 1e3 * settings.scenario.control_period / statistics.median(rows[label])
+            print(f"  {label}: transport + executor + wake-ups {graph - offline:7.3f} ms "
+                  f"(step {graph:.3f} ms)")
     base = statistics.median(rows["offline, simulate (bag written)"])
     for label in ("graph, one process per node", "graph, composed"):
         if label in rows:
