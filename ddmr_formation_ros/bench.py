@@ -14,10 +14,12 @@ the same scenario, all in one invocation, so ratios compare like with like on a 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from . import protocol
 from .bag.reader import open_bag
@@ -166,3 +168,88 @@ def run_bench(args: argparse.Namespace) -> int:
             ratio = base / statistics.median(rows[label])
             print(f"offline simulate / {label}: {ratio:.1f}x")
     return 0
+
+
+def scaling_overrides(n: int, duration: float) -> dict[str, Any]:
+    """Parameter overrides that turn a scenario into an n-robot one for ``bench --robots``.
+
+    The robots sit on a regular n-gon (``formation.shape: polygon``) whose circumradius keeps
+    neighbours about 0.6 m apart (at least 0.5 m): 0.5 m for 3 robots, 0.97 m for 10, so the
+    formation fits the paper's 4 m circle with every slot moving forward. The trajectory and
+    everything else stay the scenario's: only the number of robots changes the cost of a step.
+    """
+    if n < 1:
+        raise ValueError(f"need at least one robot, got {n}")
+    size = 0.5 if n < 3 else max(0.5, 0.3 / math.sin(math.pi / n))
+    return {
+        "scenario.duration": duration,
+        "formation.robots": [f"robot{i}" for i in range(1, n + 1)],
+        "formation.shape": "polygon",
+        "formation.size": size,
+    }
+
+
+def run_scaling(args: argparse.Namespace) -> int:
+    """``bench --robots 3,5,10``: real-time factor and per-step cost against the team size.
+
+    For each n: offline numerics, offline ``simulate`` and (unless ``--offline-only``) the
+    lockstep graph with the recorder, one process per node and composed; ``--runs`` runs each
+    (median). Per-step cost is the control period divided by the real-time factor (wall ms per
+    step), also per robot; a least-squares line cost = a + b n summarizes the growth.
+    """
+    counts = sorted({int(c) for c in str(args.robots).split(",") if c.strip()})
+    if not counts or counts[0] < 1:
+        raise ValueError(f"--robots wants robot counts >= 1 such as 3,5,10, got {args.robots!r}")
+    modes = ["offline, numerics only", "offline, simulate (bag written)"]
+    if not args.offline_only:
+        modes += ["graph, one process per node", "graph, composed"]
+    rtf: dict[tuple[str, int], list[float]] = {}
+    drops: dict[tuple[str, int], list[int]] = {}
+    period = 0.0
+    with tempfile.TemporaryDirectory(prefix="ddmr-bench-robots-") as tmpdir:
+        tmp = Path(tmpdir)
+        for n in counts:
+            overrides = scaling_overrides(n, args.duration)
+            settings, params_file = load_settings(args.scenario, None, overrides)
+            period = settings.scenario.control_period
+            for i in range(args.runs):
+                print(f"{n} robots, run {i + 1}/{args.runs} ...", flush=True)
+                rtf.setdefault((modes[0], n), []).append(_offline_numerics(settings))
+                rtf.setdefault((modes[1], n), []).append(
+                    _offline_simulate(settings, tmp, n * 1000 + i)
+                )
+                for label in modes[2:]:
+                    composed = label == "graph, composed"
+                    value, dropped = _graph(settings, params_file.resolve(), overrides, tmp,
+                                            f"n{n}{'c' if composed else 'p'}{i}", composed)
+                    rtf.setdefault((label, n), []).append(value)
+                    drops.setdefault((label, n), []).append(dropped)
+    print()
+    print(f"scenario {args.scenario} with n robots on a polygon, {args.duration:g} s simulated, "
+          f"{period * 1e3:g} ms control period, {args.runs} run(s) per cell (median)")
+    print(f"{'mode':<33} {'n':>3} {'RTF':>8} {'min':>7} {'max':>7} {'ms/step':>8} "
+          f"{'ms/step/robot':>13} {'dropped':>7}")
+    for label in modes:
+        for n in counts:
+            values = rtf[(label, n)]
+            med = statistics.median(values)
+            step_ms = 1e3 * period / med
+            d = drops.get((label, n))
+            print(f"{label:<33} {n:>3} {med:>8.2f} {min(values):>7.2f} {max(values):>7.2f} "
+                  f"{step_ms:>8.3f} {step_ms / n:>13.3f} {max(d) if d else '-':>7}")
+    if len(counts) > 1:
+        print()
+        print("growth, least squares over n: wall ms per step = a + b n")
+        for label in modes:
+            costs = [1e3 * period / statistics.median(rtf[(label, n)]) for n in counts]
+            b, a = _line_fit([float(n) for n in counts], costs)
+            print(f"  {label:<33} a = {a:7.3f} ms, b = {b:7.3f} ms per robot")
+    return 0
+
+
+def _line_fit(x: list[float], y: list[float]) -> tuple[float, float]:
+    """Slope and intercept of the least-squares line through (x, y)."""
+    mx, my = statistics.fmean(x), statistics.fmean(y)
+    sxx = sum((a - mx) ** 2 for a in x)
+    slope = sum((a - mx) * (b - my) for a, b in zip(x, y, strict=True)) / sxx if sxx else 0.0
+    return slope, my - slope * mx

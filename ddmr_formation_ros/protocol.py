@@ -34,6 +34,8 @@ GROUND_TRUTH, ODOM, JOINT_STATES, TORQUE_CMD, REFERENCE = (
     "wheel_torque_cmd",
     "reference",
 )
+LEADER_ODOM = "leader_odom"
+"""A leader-follower follower's extra lockstep input: the leader's odom (/robot1/odom) of t_k."""
 ROBOT_TOPICS: dict[str, str] = {
     GROUND_TRUTH: ODOMETRY,
     ODOM: ODOMETRY,
@@ -56,6 +58,23 @@ GRAPH_TOPICS: dict[str, str] = {
 def robot_topic(robot: str, name: str) -> str:
     """Absolute name of a per-robot topic, e.g. /robot2/odom."""
     return f"/{robot}/{name}"
+
+
+def sbc_leader(mode: str, robots: Sequence[str], robot: str) -> str | None:
+    """The robot whose odom ``robot``'s controller also takes in, or None.
+
+    In ``leader_follower`` mode every follower's controller subscribes to the leader's (the
+    first robot's) odom and, in lockstep, waits for it as a fourth input of step k.
+    """
+    if mode == "leader_follower" and robots and robot != robots[0]:
+        return robots[0]
+    return None
+
+
+def odom_consumers(mode: str, robots: Sequence[str], robot: str) -> int:
+    """Subscribers of ``robot``'s odom in the graph (without the recorder): its own controller,
+    plus every follower's controller when it is the leader in leader_follower mode."""
+    return 1 + sum(1 for r in robots if sbc_leader(mode, robots, r) == robot)
 
 
 def all_topics(robots: Sequence[str]) -> list[tuple[str, str]]:
@@ -131,21 +150,22 @@ def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, bytes]:
 
 LOCKSTEP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
+    depth=10000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-"""Every topic of the graph: reliable, volatile, keep last 1000.
+"""Every topic of the graph: reliable, volatile, keep last 10000.
 
 Reliable, so no step is ever lost; volatile, so a late joiner never gets old steps. For the
 lockstep peers one message per topic is in flight at a time, but the recorder is never waited
-for: a publisher keeps its last 1000 samples so that the recorder can still get any it has
-not acknowledged yet (for example after its shared-memory queue overflowed in a burst). At
-depth 10 the recorder was measured to lose messages; at 1000 it loses none."""
+for: a publisher keeps its last 10000 samples (about 100 s of sim time, some 7 MB per topic) so
+that a recorder starved of CPU can still get any it has not acknowledged. Measured: depth 10
+lost messages even on an idle machine, depth 1000 lost some when other work loaded the 2 cores,
+depth 10000 lost none with two CPU hogs running beside a composed graph."""
 
-RECORDER_DEPTH = 1000
+RECORDER_DEPTH = 10000
 """The recorder's subscription depth: lockstep never waits for the recorder, so its queue must
-absorb bursts while it writes (a depth of 10 was measured to drop messages)."""
+absorb the bursts it takes while it writes (same depth as the publishers keep)."""
 
 
 def offered_qos(topic: str) -> QoSProfile:

@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-from .core.control import ControllerGains, CtcController
+from .core.control import Controller, ControllerGains, CtcController, LeaderFollowerController
 from .core.errors import ParameterError
 from .core.formation import SHAPES, Formation, VirtualStructure, shape_offsets
 from .core.noise import MeasurementNoise, NoiseSettings
@@ -36,7 +36,7 @@ DOUBLE, INTEGER, STRING, BOOL, DOUBLES, STRINGS = (
     "string_array",
 )
 TIME_MODES = ("lockstep", "realtime")
-CONTROLLER_MODES = ("virtual_structure",)
+CONTROLLER_MODES = ("virtual_structure", "leader_follower")
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,7 +164,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _P("formation.morph_size", DOUBLE, 0.5, "Size of the shape morphed into (m)"),
     _P("formation.morph_start", DOUBLE, 0.0, "Structure time at which the morph starts (s)"),
     _P("formation.morph_duration", DOUBLE, 10.0, "Duration of the morph (s), > 0"),
-    _P("controller.mode", STRING, "virtual_structure", "Controller mode: virtual_structure"),
+    _P("controller.mode", STRING, "virtual_structure",
+       "Controller mode: virtual_structure (every robot tracks its slot of the structure) or "
+       "leader_follower (followers track a slot at their offset from the leader's measured "
+       "odometry, separation-bearing; the leader tracks its structure slot)"),
     _P("controller.control_point", DOUBLE, 0.05, "Distance l of the control point ahead of A (m)"),
     _P("controller.outer_gain", DOUBLES, [10.0, 10.0], "Outer-loop gain K = diag(kx, ky) (1/s)"),
     _P("controller.kp", DOUBLE, 900.0, "CTC wheel-angle gain K_p (1/s^2)"),
@@ -272,10 +275,18 @@ class Settings:
         )
         return RobotUnit(plant, MeasurementNoise(self.noise, self.robot_index(robot), self.robot))
 
-    def controller(self, robot: str) -> CtcController:
-        """The controller of one robot (it knows the robot's model, never the friction)."""
-        self.robot_index(robot)
-        return CtcController(self.robot, self.gains, self.scenario.control_period)
+    def controller(self, robot: str) -> Controller:
+        """The controller of one robot (it knows the robot's model, never the friction).
+
+        In leader_follower mode every robot but the leader (the first) gets a
+        LeaderFollowerController with its offset from the leader, o_i - o_leader (m).
+        """
+        i = self.robot_index(robot)
+        ctc = CtcController(self.robot, self.gains, self.scenario.control_period)
+        if self.controller_mode != "leader_follower" or i == 0:
+            return ctc
+        (lx, ly), (ox, oy) = self.formation.offsets[0], self.formation.offsets[i]
+        return LeaderFollowerController(ctc, (ox - lx, oy - ly), leader_index=0)
 
     def stepper(self, link: Link | None = None) -> TeamStepper:
         """The whole team in lockstep, at step 0 (``link``: see TeamStepper)."""
@@ -484,10 +495,20 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         trajectory=trajectory,
         formation=formation,
         feedback_gain=feedback_gain,
-        controller_mode=_choice("controller.mode", v["controller.mode"], CONTROLLER_MODES),
+        controller_mode=_controller_mode(v),
         gains=gains,
         values=v,
     )
+
+
+def _controller_mode(v: Mapping[str, Any]) -> str:
+    """controller.mode, checked; leader_follower keeps fixed offsets (no morph)."""
+    mode = _choice("controller.mode", v["controller.mode"], CONTROLLER_MODES)
+    if mode == "leader_follower" and v["formation.morph_shape"]:
+        raise ParameterError(
+            "formation.morph_shape", "must be '' with controller.mode leader_follower"
+        )
+    return mode
 
 
 def _offsets(

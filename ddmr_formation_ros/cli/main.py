@@ -19,7 +19,7 @@ EXIT_INTERRUPTED = 130
 
 # Further subcommands, one module each under cli/, each with ``register(subparsers)`` that adds
 # its parser and sets ``func`` (a function of the parsed args returning the exit status).
-_COMMAND_MODULES: tuple[str, ...] = ("plot", "play", "reindex", "bag_commands")
+_COMMAND_MODULES: tuple[str, ...] = ("plot", "play", "reindex", "bag_commands", "reproduce")
 
 
 class CliError(Exception):
@@ -158,8 +158,10 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from ..bench import run_bench
+    from ..bench import run_bench, run_scaling
 
+    if args.robots:
+        return run_scaling(args)
     return run_bench(args)
 
 
@@ -230,6 +232,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--offline-only", action="store_true", help="skip the ROS graph runs")
     p.add_argument("--profile", action="store_true",
                    help="also profile one graph run of each kind: CPU time per step by category")
+    p.add_argument("--robots", metavar="N,N,...",
+                   help="scaling mode: the scenario with N robots on a polygon for each N "
+                        "(e.g. 3,5,10): real-time factor and wall ms per step (and per robot)")
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -13,6 +13,10 @@ Inner loop, computed torque on the wheel angles q with the virtual-structure spr
     tau_f = S^T (k_S (p_P,d - p_P) + k_D (p'_P,d - p'_P)),   S = A(theta) W,  p'_P = S eta
 
 q_d integrates eta_d (second order over each period). The controller never sees the friction.
+
+Leader-follower mode (``controller.mode: leader_follower``, the paper's separation-bearing foil,
+shared/MODEL.md 3): a follower's LeaderFollowerController computes its slot from the leader's
+measured odometry (:func:`sbc_slot`) and tracks it with the same CtcController.
 """
 
 from __future__ import annotations
@@ -28,6 +32,16 @@ from .types import Pose2D, SlotReference, WheelState
 @dataclass(frozen=True, slots=True)
 class ControllerGains:
     """Gains of one robot's controller.
+
+    The defaults are tuned for the 0.01 s control period (README, "Controller tuning"). At
+    D = 0.01 s the inner loop alone has the sampled poles z = 0.80 +- 0.14j (|z| = 0.81:
+    decay 21 rad/s, damping 0.78); inner and outer loop together (one wheel mode) have
+    z = 0.794 +- 0.098j and 0.769, spectral radius 0.80 (0.85 with the controller's mass and
+    inertia 0.8 or 1.25 times the robot's; 0.85 with a sustained one-period delay, 0.93 with
+    the delay and a model 25 % heavier). The simulated team (turning, both wheel modes) stays
+    stable under a sustained one-period delay with model mass/inertia errors of +-20 % (it
+    diverges at +25 %; the former defaults K = 10, kp = 900, kd = 60 already at +10 %).
+    Faster gains shrink the start-from-rest transient but lose these margins.
 
     Attributes:
         control_point: l, distance of P ahead of A (m), > 0.
@@ -139,3 +153,108 @@ class CtcController:
         h = self.period
         self._qd = (qdr + h * edr + 0.5 * h * h * aedr, qdl + h * edl + 0.5 * h * h * aedl)
         return ControlOutput(tau_r, tau_l, edr, edl)
+
+
+# ------------------------------------------------------------------ leader-follower (SBC)
+SBC_HEADING_SPEED = 0.01
+"""Slot speed (m/s) from which an SBC slot's heading is its direction of motion.
+
+Below it the heading blends (smoothstep in speed / SBC_HEADING_SPEED) into the leader's measured
+heading, which it equals at rest: a slot at rest has no direction of motion, and the direction
+of a near-zero (or noisy) velocity is meaningless. Above it the blend is exactly 1, so the
+steady state is the plain separation-bearing slot."""
+
+
+def sbc_slot(leader: Pose2D, offset: tuple[float, float]) -> SlotReference:
+    """A follower's separation-bearing slot from the leader's measured pose and twist.
+
+    Position: p_d = p_L + Rot(theta_L) o, with o = (ox, oy) the follower's offset from the
+    leader in the leader's body frame (m; x forward, y left). In separation-bearing terms,
+    l = |o| (m) and psi = atan2(oy, ox) (rad, from the leader's heading, counter-clockwise), so
+    p_d = p_L + l (cos(theta_L + psi), sin(theta_L + psi)).
+
+    Motion: the leader's measured twist (v m/s, omega rad/s, from its odometry) is assumed
+    constant over the step (its acceleration is not measured), so the leader and the slot move
+    as one rigid body turning at omega about the leader's instantaneous centre of rotation:
+
+        p_d'  = v (cos theta_L, sin theta_L) + omega J Rot(theta_L) o,   J = [[0, -1], [1, 0]]
+        p_d'' = omega J p_d'    (the slot moves on a circle at constant speed)
+
+    The slot's heading is its direction of motion atan2(p_d') (as for a virtual-structure slot)
+    with heading rate omega and heading acceleration 0; below SBC_HEADING_SPEED it blends into
+    the leader's heading theta_L (see there).
+    """
+    th, v, om = leader.yaw, leader.v, leader.omega
+    c, s = math.cos(th), math.sin(th)
+    ox, oy = offset
+    rx, ry = c * ox - s * oy, s * ox + c * oy
+    vx, vy = v * c - om * ry, v * s + om * rx
+    speed = math.hypot(vx, vy)
+    if speed >= SBC_HEADING_SPEED:
+        theta = math.atan2(vy, vx)
+    elif speed > 0.0:
+        u = speed / SBC_HEADING_SPEED
+        w = u * u * (3.0 - 2.0 * u)
+        gap = math.atan2(vy, vx) - th
+        gap = (gap + math.pi) % (2.0 * math.pi) - math.pi
+        theta = th + w * gap
+    else:
+        theta = th
+    return SlotReference(leader.x + rx, leader.y + ry, theta, vx, vy, om, -om * vy, om * vx, 0.0)
+
+
+class LeaderFollowerController:
+    """A leader-follower (separation-bearing, SBC) follower: CTC tracking a leader-relative slot.
+
+    Each step the follower's slot is computed from the leader's measured odometry by
+    :func:`sbc_slot` instead of taken from the virtual structure; then the same outer loop and
+    computed torque control as the virtual-structure mode (the wrapped CtcController, same
+    gains) track it. The virtual-structure reference the planner still sends is ignored (in the
+    graph it only tells which step it is). The leader itself runs a plain CtcController on its
+    virtual-structure slot.
+
+    Args:
+        inner: the follower's CtcController (its model, gains and period).
+        offset: the follower's offset from the leader in the leader's frame (m), the formation
+            offsets minus the leader's: o_i - o_leader.
+        leader_index: position of the leader in the formation (0: robot1).
+    """
+
+    def __init__(
+        self, inner: CtcController, offset: tuple[float, float], leader_index: int = 0
+    ) -> None:
+        ox, oy = offset
+        check_number("formation.offsets", ox)
+        check_number("formation.offsets", oy)
+        self.inner = inner
+        self.offset = (float(ox), float(oy))
+        self.leader_index = leader_index
+
+    @property
+    def separation(self) -> float:
+        """l, the desired distance from the leader (m)."""
+        return math.hypot(*self.offset)
+
+    @property
+    def bearing(self) -> float:
+        """psi, the desired bearing from the leader's heading (rad, counter-clockwise)."""
+        return math.atan2(self.offset[1], self.offset[0])
+
+    def reset(self) -> None:
+        """Forget the integrated wheel-angle reference (see CtcController.reset)."""
+        self.inner.reset()
+
+    def slot(self, leader: Pose2D) -> SlotReference:
+        """This follower's slot for the leader's measured pose and twist."""
+        return sbc_slot(leader, self.offset)
+
+    def compute(
+        self, ref: SlotReference, pose: Pose2D, wheels: WheelState, leader: Pose2D
+    ) -> ControlOutput:
+        """Torques for this step: ``ref`` (the virtual-structure slot) is ignored; the slot is
+        :meth:`slot` of the leader's measured ``leader`` pose (odometry, as received)."""
+        return self.inner.compute(self.slot(leader), pose, wheels)
+
+
+Controller = CtcController | LeaderFollowerController
+"""Either kind of robot controller (what Settings.controller returns)."""

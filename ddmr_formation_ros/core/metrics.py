@@ -16,19 +16,31 @@ import numpy as np
 SETTLING_BAND = 0.01
 """|e| under which a robot counts as settled (m)."""
 
+SETTLED_AFTER = 5.0
+"""Start of the "after settling" window (s after the first sample) of mse_x/y_settled.
+
+A fixed time, the same for every run and robot, rather than the data-dependent settling time
+(which is 0 whenever |e| never leaves the 1 cm band, so it would not drop the start-from-rest
+transient at all). With the default gains every closed-loop mode has decayed by then: the
+loop's slowest pole decays at about 22 rad/s and the heading's zero dynamics at v / l >= 2.3
+1/s (the circle's slowest slot, 0.117 m/s, with l = 0.05 m), i.e. by e^-11 or more in 5 s."""
+
 
 @dataclass(frozen=True, slots=True)
 class RobotMetrics:
     """One robot's tracking figures.
 
     Attributes:
-        mse_x, mse_y: mean of e_x^2, e_y^2 (m^2).
+        mse_x, mse_y: mean of e_x^2, e_y^2 over the whole run from t = 0 (m^2).
         rmse: sqrt(mean(e_x^2 + e_y^2)) (m).
         max_abs_error: max |e| = max sqrt(e_x^2 + e_y^2) (m).
         settling_time: first time after which |e| stays under SETTLING_BAND (s, counted from
             the first sample); None if the last sample is outside the band.
         rms_heading_error, max_heading_error: of wrap(theta_d - theta) (rad).
         samples: number of samples K.
+        mse_x_settled, mse_y_settled: mean of e_x^2, e_y^2 over the samples at least
+            SETTLED_AFTER after the first (m^2); NaN (null in JSON) if there is none. They
+            leave out the start-from-rest transient; mse_x, mse_y are unchanged by them.
     """
 
     mse_x: float
@@ -39,6 +51,8 @@ class RobotMetrics:
     rms_heading_error: float
     max_heading_error: float
     samples: int
+    mse_x_settled: float = math.nan
+    mse_y_settled: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,14 +130,21 @@ def robot_metrics(
     t: np.ndarray,
     x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
     xd: np.ndarray, yd: np.ndarray, thd: np.ndarray,
+    settled_after: float = SETTLED_AFTER,
 ) -> RobotMetrics:
-    """Tracking metrics of one robot from aligned samples, shape (K,) each."""
+    """Tracking metrics of one robot from aligned samples, shape (K,) each.
+
+    ``settled_after`` (s, counted from the first sample) starts the window of the
+    mse_x_settled, mse_y_settled figures.
+    """
     if t.size == 0:  # no sample: nothing measured (NaN, and null in JSON)
         nan = math.nan
         return RobotMetrics(nan, nan, nan, nan, None, nan, nan, 0)
     ex, ey = xd - x, yd - y
     e = np.hypot(ex, ey)
     eh = np.abs(wrap_angle(thd - yaw))
+    late = (t - t[0]) >= settled_after
+    settled = late.any()
     return RobotMetrics(
         mse_x=float(np.mean(ex * ex)),
         mse_y=float(np.mean(ey * ey)),
@@ -133,6 +154,8 @@ def robot_metrics(
         rms_heading_error=float(np.sqrt(np.mean(eh * eh))),
         max_heading_error=float(np.max(eh)),
         samples=int(t.size),
+        mse_x_settled=float(np.mean(ex[late] ** 2)) if settled else math.nan,
+        mse_y_settled=float(np.mean(ey[late] ** 2)) if settled else math.nan,
     )
 
 
@@ -157,15 +180,23 @@ def edge_metrics(
 
 
 def format_table(m: Metrics) -> str:
-    """A plain-text table: one row per robot, then the formation's edge errors."""
+    """A plain-text table: one row per robot, then the formation's edge errors.
+
+    The last two columns are mse_x_settled, mse_y_settled (after SETTLED_AFTER s; '-' when the
+    run is shorter).
+    """
+    after = f">{SETTLED_AFTER:g}s"
     head = (f"{'robot':<10} {'MSE e_x (m^2)':>14} {'MSE e_y (m^2)':>14} {'RMSE (m)':>11} "
-            f"{'max |e| (m)':>11} {'settling (s)':>12}")
+            f"{'max |e| (m)':>11} {'settling (s)':>12} {'MSE e_x ' + after:>14} "
+            f"{'MSE e_y ' + after:>14}")
     lines = [head, "-" * len(head)]
     for name, r in m.robots.items():
         settle = "never" if r.settling_time is None else f"{r.settling_time:.2f}"
+        late = [f"{v:>14.4e}" if math.isfinite(v) else f"{'-':>14}"
+                for v in (r.mse_x_settled, r.mse_y_settled)]
         lines.append(
             f"{name:<10} {r.mse_x:>14.4e} {r.mse_y:>14.4e} {r.rmse:>11.3e} "
-            f"{r.max_abs_error:>11.3e} {settle:>12}"
+            f"{r.max_abs_error:>11.3e} {settle:>12} {late[0]} {late[1]}"
         )
     if m.edges:
         lines.append("")
@@ -276,3 +307,23 @@ def format_comparison(a: Metrics, b: Metrics, label_a: str, label_b: str) -> str
             lines.append(f"{'formation':<20} {label:<8} {_cell(va, ''):>12} {_cell(vb, ''):>12} "
                          f"{_ratio_cell(ratio(va, vb)):>9}")
     return "\n".join(lines)
+
+
+def recovery_time(
+    t: np.ndarray, err: np.ndarray, start: float, band: float = SETTLING_BAND
+) -> float | None:
+    """Time from a disturbance at ``start`` until err stays below band for good (s).
+
+    t: sample times (s), increasing; err: the error at those samples (m), e.g. the largest
+    edge-length error of the formation at each sample. Counts only samples at or after start:
+    0.0 if err is below band at every one of them, None if the last sample is outside the band
+    (or there is no sample after start).
+    """
+    t, err = np.asarray(t, dtype=float), np.asarray(err, dtype=float)
+    after = t >= start
+    if not np.any(after):
+        return None
+    if not np.any(err[after] >= band):
+        return 0.0
+    settle = settling_time(t[after], err[after], band)
+    return None if settle is None else settle - start

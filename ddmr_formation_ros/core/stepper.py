@@ -5,7 +5,9 @@ number (shared/INTERFACES.md, Time). Step k at t_k = k D:
 
 1. every plant reports ground truth, odometry and joint state for t_k;
 2. the planner, from every robot's ground truth, gives every robot's reference for t_k;
-3. every controller, from its odometry, joint state and reference, gives its torques;
+3. every controller, from its odometry, joint state and reference, gives its torques (a
+   leader-follower follower also from the leader's odometry of step k, which it receives as
+   its extra input: the same message round trip, ``Link.pose``, as its own odometry);
 4. every plant holds those torques over [t_k, t_(k+1)].
 
 The last step k = N (t_N = duration) reports states, references and commands but integrates
@@ -18,7 +20,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from .control import ControlOutput, CtcController
+from .control import Controller, ControlOutput, LeaderFollowerController
 from .formation import StructureState, VirtualStructure
 from .noise import MeasurementNoise
 from .plant import Plant
@@ -87,7 +89,8 @@ class TeamStepper:
     Args:
         units: one RobotUnit per robot, in formation order.
         planner: the virtual structure.
-        controllers: one controller per robot, same order.
+        controllers: one controller per robot, same order; a LeaderFollowerController gets
+            the odometry of the robot at its ``leader_index`` too.
         period: control period D (s).
         steps: N; the run has steps k = 0..N.
         link: optional message round trip applied to what the controllers receive.
@@ -97,13 +100,19 @@ class TeamStepper:
         self,
         units: Sequence[RobotUnit],
         planner: VirtualStructure,
-        controllers: Sequence[CtcController],
+        controllers: Sequence[Controller],
         period: float,
         steps: int,
         link: Link | None = None,
     ) -> None:
         if not (len(units) == len(controllers) == len(planner.formation.robots)):
             raise ValueError("need one unit and one controller per robot of the formation")
+        for i, c in enumerate(controllers):
+            if isinstance(c, LeaderFollowerController) and not (
+                0 <= c.leader_index < len(units) and c.leader_index != i
+            ):
+                raise ValueError(f"controller {i}: leader_index {c.leader_index} is not another "
+                                 "robot of the formation")
         self.units = list(units)
         self.planner = planner
         self.controllers = list(controllers)
@@ -123,11 +132,17 @@ class TeamStepper:
             [(s.ground_truth.x, s.ground_truth.y) for s in samples]
         )
         link = self.link
+        if link is not None:
+            refs_in = [link.reference(ref) for ref in refs]
+            odoms = [link.pose(s.odom) for s in samples]
+        else:
+            refs_in = refs
+            odoms = [s.odom for s in samples]
         cmds = tuple(
-            c.compute(link.reference(ref), link.pose(s.odom), s.wheels)
-            if link is not None
-            else c.compute(ref, s.odom, s.wheels)
-            for c, ref, s in zip(self.controllers, refs, samples, strict=True)
+            c.compute(ref, odom, s.wheels, odoms[c.leader_index])
+            if isinstance(c, LeaderFollowerController)
+            else c.compute(ref, odom, s.wheels)
+            for c, ref, odom, s in zip(self.controllers, refs_in, odoms, samples, strict=True)
         )
         if k < self.steps:
             for u, cmd in zip(self.units, cmds, strict=True):

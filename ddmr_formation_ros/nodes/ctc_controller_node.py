@@ -2,6 +2,11 @@
 
 Lockstep: once it holds odom, joint_states and reference stamped t_k, it publishes
 wheel_torque_cmd for t_k. Real time: it acts on every reference with the latest inputs.
+
+Leader-follower mode (``controller.mode: leader_follower``): a follower's controller also
+subscribes to the leader's odom (/robot1/odom) and, in lockstep, waits for it stamped t_k as a
+fourth input; its slot comes from that odom (core.control.sbc_slot), the reference only says
+which step it is. The leader's controller is the plain virtual-structure one.
 """
 
 from __future__ import annotations
@@ -17,14 +22,15 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from .. import protocol as proto
 from .. import wire
 from ..conversions import base_link
-from ..core.control import ControlOutput
+from ..core.control import ControlOutput, LeaderFollowerController
 from .base import FormationNode, run_node
 
 _INPUTS = (proto.ODOM, proto.JOINT_STATES, proto.REFERENCE)
 
 
 class CtcControllerNode(FormationNode):
-    """The core's CtcController behind three subscriptions and one publisher."""
+    """The core's controller behind three subscriptions (four for an SBC follower) and one
+    publisher."""
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("ctc_controller_node", **node_options)
@@ -40,6 +46,15 @@ class CtcControllerNode(FormationNode):
         self.create_subscription(
             MultiDOFJointTrajectory, proto.REFERENCE, self.on_reference, qos, raw=True
         )
+        self.input_names: tuple[str, ...] = _INPUTS
+        self.topics = {n: f"{self.get_namespace()}/{n}" for n in _INPUTS}
+        leader = proto.sbc_leader(self.settings.controller_mode, self.settings.robots, self.robot)
+        if isinstance(self.controller, LeaderFollowerController) and leader is not None:
+            self.input_names = (*_INPUTS, proto.LEADER_ODOM)
+            self.topics[proto.LEADER_ODOM] = proto.robot_topic(leader, proto.ODOM)
+            self.create_subscription(
+                Odometry, self.topics[proto.LEADER_ODOM], self.on_leader_odom, qos, raw=True
+            )
         self.inputs: dict[int, dict[str, object]] = {}
         # Real time: the latest value of each input and when it arrived (monotonic s).
         self.latest: dict[str, tuple[float, object]] = {}
@@ -51,11 +66,14 @@ class CtcControllerNode(FormationNode):
 
     def describe_missing(self) -> str:
         have = self.inputs.get(self.clock.stamp(self.k), {})
-        missing = [f"{self.get_namespace()}/{n}" for n in _INPUTS if n not in have]
+        missing = [self.topics[n] for n in self.input_names if n not in have]
         return f"{', '.join(missing)} stamped {self.clock.stamp(self.k) * 1e-9:.3f} s"
 
     def on_odom(self, data: bytes) -> None:
         self.receive(proto.ODOM, data, wire.decode_odometry)
+
+    def on_leader_odom(self, data: bytes) -> None:
+        self.receive(proto.LEADER_ODOM, data, wire.decode_odometry)
 
     def on_joints(self, data: bytes) -> None:
         self.receive(proto.JOINT_STATES, data, wire.decode_joint_state)
@@ -74,18 +92,31 @@ class CtcControllerNode(FormationNode):
             if name == proto.REFERENCE:
                 self.act_realtime(stamp)
             return
-        if not self.is_current(name, stamp):
+        # The leader may run one step ahead of this follower: its odom of t_(k+1) can come
+        # before this follower's own inputs of t_k (the leader's plant needs only the planner's
+        # references of t_k, not this controller's command). It is kept for the next step.
+        early = name == proto.LEADER_ODOM and stamp == self.clock.stamp(self.k + 1)
+        if not early and not self.is_current(name, stamp):
             return
         have = self.inputs.setdefault(stamp, {})
         have[name] = value
-        if len(have) == len(_INPUTS):
+        if len(have) == len(self.input_names):
             del self.inputs[stamp]
             self.when_open(lambda: self.act(stamp, have))
 
-    def act(self, stamp: int, have: dict[str, object]) -> None:
-        cmd = self.controller.compute(
+    def control(self, have: dict[str, object]) -> ControlOutput:
+        """The controller's output for one step's inputs (the leader's odom for a follower)."""
+        if isinstance(self.controller, LeaderFollowerController):
+            return self.controller.compute(
+                have[proto.REFERENCE], have[proto.ODOM], have[proto.JOINT_STATES],
+                have[proto.LEADER_ODOM],
+            )
+        return self.controller.compute(
             have[proto.REFERENCE], have[proto.ODOM], have[proto.JOINT_STATES]
         )
+
+    def act(self, stamp: int, have: dict[str, object]) -> None:
+        cmd = self.control(have)
         _, out = proto.controller_message(stamp, cmd)
         self.pub.publish(out)
         if self.k >= self.steps:
@@ -100,7 +131,8 @@ class CtcControllerNode(FormationNode):
     def fresh_inputs(self) -> dict[str, object] | None:
         """The latest inputs if every one is younger than graph.input_timeout, else None."""
         limit = time.monotonic() - self.settings.graph.input_timeout
-        if len(self.latest) < len(_INPUTS) or any(t < limit for t, _ in self.latest.values()):
+        stale = any(t < limit for t, _ in self.latest.values())
+        if len(self.latest) < len(self.input_names) or stale:
             return None
         return {name: value for name, (_, value) in self.latest.items()}
 
@@ -113,10 +145,7 @@ class CtcControllerNode(FormationNode):
             self.get_logger().info("inputs are back: control resumes")
             self.stopped = False
             self.controller.reset()
-        cmd = self.controller.compute(
-            have[proto.REFERENCE], have[proto.ODOM], have[proto.JOINT_STATES]
-        )
-        self.pub.publish(proto.controller_message(stamp, cmd)[1])
+        self.pub.publish(proto.controller_message(stamp, self.control(have))[1])
 
     def watchdog(self) -> None:
         """Real time: command zero torque while any input is older than graph.input_timeout."""
@@ -127,7 +156,7 @@ class CtcControllerNode(FormationNode):
         """Zero wheel torque: the robot coasts to rest under its friction."""
         if not self.stopped:
             ages = {n: time.monotonic() - t for n, (t, _) in self.latest.items()}
-            missing = [n for n in _INPUTS if n not in ages or
+            missing = [n for n in self.input_names if n not in ages or
                        ages[n] > self.settings.graph.input_timeout]
             self.get_logger().warning(
                 f"stale inputs {missing} (older than {self.settings.graph.input_timeout:g} s): "

@@ -36,7 +36,10 @@ class PlantNode(FormationNode):
         }
         self.create_subscription(JointState, proto.TORQUE_CMD, self.on_command, qos, raw=True)
         self.gate_on(self.pubs[proto.GROUND_TRUTH], consumers=1)  # the planner
-        self.gate_on(self.pubs[proto.ODOM], consumers=1)  # the controller
+        odom_consumers = proto.odom_consumers(  # the controller (and SBC followers' ones)
+            self.settings.controller_mode, self.settings.robots, self.robot
+        )
+        self.gate_on(self.pubs[proto.ODOM], consumers=odom_consumers)
         self.gate_on(self.pubs[proto.JOINT_STATES], consumers=1)  # the controller
         self.latest_command = (0.0, 0.0)
         self.t = 0.0  # the plant's own sim time (s)

@@ -138,7 +138,7 @@ def test_simulate_exits_zero_and_prints_a_table(runs: dict[str, Run], scenario: 
     assert set(ROBOTS) <= set(rows), run.stdout
     assert {"robot1-robot2", "robot1-robot3", "robot2-robot3", "formation"} <= set(rows)
     for robot in ROBOTS:
-        assert len(rows[robot]) == 5, rows[robot]
+        assert len(rows[robot]) == 7, rows[robot]  # ... settling, MSE e_x/e_y after 5 s
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -233,7 +233,12 @@ def test_metrics_json_equals_the_table(
             assert isinstance(m[key], float) and math.isfinite(m[key]) and m[key] >= 0
         assert m["rmse"] == pytest.approx(math.sqrt(m["mse_x"] + m["mse_y"]), rel=1e-12)
         assert m["max_abs_error"] >= m["rmse"]
-        mse_x, mse_y, rmse, max_e, settle = rows[robot]
+        mse_x, mse_y, rmse, max_e, settle, late_x, late_y = rows[robot]
+        for cell, key in ((late_x, "mse_x_settled"), (late_y, "mse_y_settled")):
+            if m[key] is None:  # a run shorter than SETTLED_AFTER
+                assert cell == "-"
+            else:
+                assert close(cell, m[key], 4), (robot, cell, m[key])
         assert close(mse_x, m["mse_x"], 4), (robot, mse_x, m["mse_x"])
         assert close(mse_y, m["mse_y"], 4), (robot, mse_y, m["mse_y"])
         assert close(rmse, m["rmse"], 3)

@@ -29,7 +29,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from support import CLI, REPO, run_cli
 
-from ddmr_formation_ros import wire
+from ddmr_formation_ros import protocol, wire
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.player import (
     FALLBACK_QOS,
@@ -229,8 +229,8 @@ def test_plan_selects_remaps_and_reads_qos(source):
             ("/robot2/joint_states", "/robot2/joint_states"),
             ("/robot2/reference", "/ref2"),
         ]
-        assert all(t.qos == QosSpec("reliable", "volatile", "keep_last", 1000)
-                   for t in plan.topics)
+        recorded = QosSpec("reliable", "volatile", "keep_last", protocol.LOCKSTEP_QOS.depth)
+        assert all(t.qos == recorded for t in plan.topics)
         assert plan.clock_hz == 40.0  # /clock is not played: the player publishes its own
         assert any("/nope" in w for w in plan.warnings)
         assert make_plan(bag, PlayOptions(bag=str(source), clock_hz=40.0)).clock_hz == 0.0
