@@ -33,15 +33,15 @@ from .types import Pose2D, SlotReference, WheelState
 class ControllerGains:
     """Gains of one robot's controller.
 
-    The defaults are tuned for the 0.01 s control period (README, "Controller tuning"). At
-    D = 0.01 s the inner loop alone has the sampled poles z = 0.80 +- 0.14j (|z| = 0.81:
-    decay 21 rad/s, damping 0.78); inner and outer loop together (one wheel mode) have
-    z = 0.794 +- 0.098j and 0.769, spectral radius 0.80 (0.85 with the controller's mass and
-    inertia 0.8 or 1.25 times the robot's; 0.85 with a sustained one-period delay, 0.93 with
-    the delay and a model 25 % heavier). The simulated team (turning, both wheel modes) stays
-    stable under a sustained one-period delay with model mass/inertia errors of +-20 % (it
-    diverges at +25 %; the former defaults K = 10, kp = 900, kd = 60 already at +10 %).
-    Faster gains shrink the start-from-rest transient but lose these margins.
+    The defaults are the lockstep set, tuned for the 0.01 s control period with no delay
+    (README, "Controller tuning"): K = 30, kp = 2500, kd = 120. One wheel mode of the sampled
+    loop (inner and outer together) then has the poles z = 0.764 +- 0.026j and -0.333
+    (spectral radius 0.765); the team stays stable with the controller's mass and inertia off
+    by -20 % to +25 %. They have no margin for delay: with every command one period late the
+    radius is 1.40. Real-time mode, where a command may act up to a period late, therefore
+    uses its own delay-tolerant set (``controller.realtime.*``: K = 20, kp = 600, kd = 37.5;
+    z = 0.794 +- 0.098j and 0.769, radius 0.80, 0.85 with a sustained one-period delay, stable
+    with the delay and +-20 % model error).
 
     Attributes:
         control_point: l, distance of P ahead of A (m), > 0.
@@ -53,9 +53,9 @@ class ControllerGains:
     """
 
     control_point: float = 0.05
-    outer_gain: tuple[float, float] = (10.0, 10.0)
-    kp: float = 900.0
-    kd: float = 60.0
+    outer_gain: tuple[float, float] = (30.0, 30.0)
+    kp: float = 2500.0
+    kd: float = 120.0
     spring: float = 0.0
     damper: float = 0.0
 
@@ -89,10 +89,14 @@ class CtcController:
         period: control period D (s); the torque is held over it.
     """
 
-    def __init__(self, params: RobotParams, gains: ControllerGains, period: float) -> None:
+    def __init__(
+        self, params: RobotParams, gains: ControllerGains, period: float, max_torque: float = 0.0
+    ) -> None:
+        check_number("robot.max_wheel_torque", max_torque, 0.0)
         self.params = params
         self.gains = gains
         self.period = period
+        self.max_torque = max_torque
         self._m11, self._m12 = params.mass_entries
         self._vc = params.coriolis_coefficient
         self._qd: tuple[float, float] | None = None
@@ -151,7 +155,15 @@ class CtcController:
             tau_r += 0.5 * r * fv + 0.5 * r / b * fo
             tau_l += 0.5 * r * fv - 0.5 * r / b * fo
         h = self.period
-        self._qd = (qdr + h * edr + 0.5 * h * h * aedr, qdl + h * edl + 0.5 * h * h * aedl)
+        lim = self.max_torque
+        if lim > 0.0 and (abs(tau_r) > lim or abs(tau_l) > lim):
+            # Saturated: command the limit and stop integrating the reference ahead of the
+            # wheels (anti-windup by conditional integration: q_d moves with the measured
+            # wheels, so the wheel-angle error does not grow while the motors cannot act).
+            tau_r, tau_l = max(-lim, min(lim, tau_r)), max(-lim, min(lim, tau_l))
+            self._qd = (qdr + h * wr, qdl + h * wl)
+        else:
+            self._qd = (qdr + h * edr + 0.5 * h * h * aedr, qdl + h * edl + 0.5 * h * h * aedl)
         return ControlOutput(tau_r, tau_l, edr, edl)
 
 

@@ -32,6 +32,25 @@ class SlotReference:
     ay: float
     alpha: float
 
+    def advanced(self, dt: float) -> SlotReference:
+        """The slot ``dt`` seconds later, to second order (constant acceleration).
+
+        Real-time mode uses it to bring the latest reference to the time of the latest
+        measurement (dt of a few ms), so the controller does not act on a slot that lags.
+        """
+        h = 0.5 * dt * dt
+        return SlotReference(
+            self.x + self.vx * dt + self.ax * h,
+            self.y + self.vy * dt + self.ay * h,
+            self.theta + self.omega * dt + self.alpha * h,
+            self.vx + self.ax * dt,
+            self.vy + self.ay * dt,
+            self.omega + self.alpha * dt,
+            self.ax,
+            self.ay,
+            self.alpha,
+        )
+
 
 @dataclass(frozen=True, slots=True)
 class Pose2D:

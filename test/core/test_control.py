@@ -174,3 +174,25 @@ def test_gains_reject_non_numbers() -> None:
 def test_gains_allow_zero_where_documented() -> None:
     g = ControllerGains(kp=0.0, kd=0.0, spring=0.0, damper=0.0)
     assert (g.kp, g.kd, g.spring, g.damper) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_saturated_torque_and_no_windup() -> None:
+    """With a motor limit the command is clipped to it, and while it is clipped q_d moves with
+    the wheels (conditional integration), so the wheel-angle error does not wind up."""
+    lim = 0.1
+    ctl = CtcController(P, ControllerGains(), D, max_torque=lim)
+    free = CtcController(P, ControllerGains(), D)
+    ref = SlotReference(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # slot at 1 m/s
+    at_rest = (Pose2D(0.0, 0.0, 0.0, 0.0, 0.0), wheels(0.0, 0.0))
+    for _ in range(20):  # the robot is held at rest: the slot runs away
+        out, big = ctl.compute(ref, *at_rest), free.compute(ref, *at_rest)
+        assert abs(out.tau_r) <= lim and abs(out.tau_l) <= lim
+    assert abs(big.tau_r) > 10 * lim  # unlimited, the same situation asks for much more
+    # the wheel-angle reference stayed with the (still) wheels: no wound-up error
+    assert ctl._qd == (0.0, 0.0)
+    assert free._qd[0] > 0.5
+
+
+def test_motor_limit_must_be_nonnegative() -> None:
+    with pytest.raises(ParameterError, match="robot.max_wheel_torque"):
+        CtcController(P, ControllerGains(), D, max_torque=-1.0)

@@ -171,8 +171,10 @@ def _edge_errors(truth: np.ndarray, slots: np.ndarray) -> np.ndarray:
     ])
 
 
+# circle_disturbed: the noise of the leader's odometry reaches the followers' slots (heading
+# noise times the 0.71 m separation), and the fast lockstep gains follow it: a few cm.
 @pytest.mark.parametrize(("scenario", "limit"), [("circle", 5e-6), ("eight", 5e-4),
-                                                 ("circle_disturbed", 1e-2)])
+                                                 ("circle_disturbed", 0.1)])
 def test_closed_loop_sbc_is_stable_and_keeps_the_shape(scenario, limit) -> None:
     """After the start transient the shape holds; on the eight (curvature changing) less
     tightly than on the circle: the constant-twist slot misses the leader's acceleration."""
@@ -181,7 +183,7 @@ def test_closed_loop_sbc_is_stable_and_keeps_the_shape(scenario, limit) -> None:
     truth, slots = _run(s)
     assert np.all(np.isfinite(truth))
     edges = _edge_errors(truth, slots)
-    assert edges.max() < 1e-2
+    assert edges.max() < max(1e-2, limit)
     assert edges[:, 300:].max() < limit  # after the start transient
     # the followers really are at separation and bearing from the leader's true pose
     travelled = np.hypot(*(truth[-1] - truth[0]).T)
@@ -210,11 +212,11 @@ def test_sbc_followers_follow_the_leader_not_the_structure() -> None:
     off_lf = np.hypot(*(s_lf[:, 1] - t_lf[:, 1]).T).max()
     off_vs = np.hypot(*(s_vs[:, 1] - t_vs[:, 1]).T).max()
     lead = np.hypot(*(s_vs[:, 0] - t_vs[:, 0]).T).max()
-    assert lead > 0.02  # the leader was really pushed off its slot
-    assert off_vs < 5e-3 < off_lf
+    assert lead > 0.005  # the leader was really pushed off its slot
+    assert off_vs < 1e-3 and off_lf > 0.02
 
 
-@pytest.mark.parametrize("name", ["circle_push_vs", "circle_push_sbc"])
+@pytest.mark.parametrize("name", ["circle_push_vs", "circle_push_sbc", "circle_push_vs_open"])
 def test_push_scenarios_load(name) -> None:
     s, path = load_settings(name)
     assert path.name == f"{name}.yaml"
@@ -223,8 +225,11 @@ def test_push_scenarios_load(name) -> None:
     assert (s.push.start, s.push.duration) == (20.0, 2.0)
     assert s.push.torque_r == s.push.torque_l < 0  # braking
     assert not s.noise.enabled and s.friction.coulomb == s.friction.viscous == 0.0
+    assert s.max_wheel_torque == 0.1 < abs(s.push.torque_r)  # the push beats the motors
     if name == "circle_push_vs":
         assert s.controller_mode == "virtual_structure" and s.feedback_gain > 0
+    elif name == "circle_push_vs_open":
+        assert s.controller_mode == "virtual_structure" and s.feedback_gain == 0
     else:
         assert s.controller_mode == "leader_follower" and s.feedback_gain == 0
     # every other setting is the same circle
@@ -245,4 +250,30 @@ def test_push_makes_the_follower_fall_behind_and_recover() -> None:
     assert np.all(np.isfinite(truth))
     assert worst[t >= 4.0].max() > 0.015
     rec = recovery_time(t, worst, 4.0)
-    assert rec is not None and 2.0 < rec < 4.0
+    assert rec is not None and 2.0 < rec < 5.0
+
+
+def test_push_on_a_follower_virtual_structure_keeps_the_shape_3x_better() -> None:
+    """Issue 5's claim, offline (the graph runs the same core: test/graph, reproduce).
+
+    The push beats robot2's motors for 2 s. Leader-follower: robot1 never learns that robot2
+    lags and moves on. Virtual structure with formation feedback: the structure, and with it
+    robot1 and robot3, waits. Without feedback the virtual structure moves on too, like SBC.
+    """
+    from ddmr_formation_ros.core.metrics import recovery_time
+
+    worst = {}
+    for name in ("circle_push_vs", "circle_push_vs_open", "circle_push_sbc"):
+        s, _ = load_settings(name, overrides={"scenario.duration": 30.0})
+        truth, slots = _run(s)
+        assert np.all(np.isfinite(truth))
+        errors = _edge_errors(truth, slots).max(axis=0)
+        t = np.arange(errors.size) * 0.01
+        # before the push: only the start from rest (the motors saturate there too)
+        assert errors[t < 19.9].max() < 1e-2 and errors[(t > 5.0) & (t < 19.9)].max() < 1e-4
+        rec = recovery_time(t, errors, 20.0)
+        assert rec is not None and rec < 5.0  # back inside 1 cm within 5 s of the push
+        worst[name] = errors.max()
+    assert worst["circle_push_sbc"] > 0.05  # the pushed follower really falls behind
+    assert worst["circle_push_sbc"] >= 3.0 * worst["circle_push_vs"]
+    assert worst["circle_push_vs_open"] >= 3.0 * worst["circle_push_vs"]

@@ -77,7 +77,7 @@ def test_overrides_and_defaults() -> None:
     assert s.noise.seed == 7
     d = settings_from_values({})
     assert d.scenario.duration == 188.5
-    assert d.gains.control_point == 0.05 and d.gains.outer_gain == (10.0, 10.0)
+    assert d.gains.control_point == 0.05 and d.gains.outer_gain == (30.0, 30.0)
     assert settings_from_values({"scenario.duration": 3}).scenario.duration == 3.0  # int ok
 
 

@@ -1,11 +1,10 @@
 """The default gains meet the project's targets and keep their stability margins.
 
-Targets (README, "Controller tuning"): with the default gains, every robot and axis at most
-4.5e-10 m^2 undisturbed and 1e-6 m^2 disturbed. The undisturbed whole-run MSE is dominated by
-the start from rest (a transient the metric counts), so the undisturbed target is locked on the
-MSE after settling (samples from SETTLED_AFTER = 5 s on); the disturbed one on both. Most runs
-are 20 s long (the transient is over in well under 5 s), so a whole-run figure there is an
-upper bound of the full run's.
+Targets (README, "Controller tuning"): with the default (lockstep) gains, every robot and axis
+at most 4.5e-10 m^2 undisturbed and 1e-6 m^2 disturbed, over the whole run from rest and after
+settling (samples from SETTLED_AFTER = 5 s on). Whole-run figures come from full-length runs
+except where a 20 s run's figure is an upper bound of the full run's (the error after 20 s is
+negligible and the shorter run divides the same transient by fewer samples).
 """
 
 from __future__ import annotations
@@ -85,18 +84,30 @@ def _run(
 
 def test_defaults_agree_between_schema_and_dataclass() -> None:
     gains = ControllerGains()
-    assert SPECS["controller.outer_gain"].default == list(gains.outer_gain) == [10.0, 10.0]
-    assert SPECS["controller.kp"].default == gains.kp == 900.0
-    assert SPECS["controller.kd"].default == gains.kd == 60.0
+    assert SPECS["controller.outer_gain"].default == list(gains.outer_gain) == [30.0, 30.0]
+    assert SPECS["controller.kp"].default == gains.kp == 2500.0
+    assert SPECS["controller.kd"].default == gains.kd == 120.0
     assert SPECS["controller.control_point"].default == gains.control_point == 0.05
+    # real time has its own (delay-tolerant) set, the one ROBUST_GAINS names
+    assert [SPECS[k.replace("controller.", "controller.realtime.")].default
+            for k in ROBUST_GAINS] == list(ROBUST_GAINS.values())
 
 
-@pytest.mark.parametrize("scenario", ["circle", "eight"])
-def test_undisturbed_settled_target(scenario: str) -> None:
-    metrics, _ = _run(scenario, 20.0)
+def test_realtime_mode_uses_the_realtime_gains() -> None:
+    lockstep, _ = load_settings("eight")
+    realtime, _ = load_settings("eight", overrides={"scenario.time_mode": "realtime"})
+    assert lockstep.gains == ControllerGains()
+    assert (realtime.gains.outer_gain, realtime.gains.kp, realtime.gains.kd) == (
+        (20.0, 20.0), 600.0, 37.5)
+
+
+@pytest.mark.parametrize(("scenario", "duration"), [("circle", 188.5), ("eight", 125.7)])
+def test_undisturbed_targets_whole_run_and_settled(scenario: str, duration: float) -> None:
+    """The full run (the whole-run MSE divides by all of its samples): about 3 s here."""
+    metrics, _ = _run(scenario, duration)
     for m in metrics:
-        assert m.mse_x_settled <= UNDISTURBED_TARGET
-        assert m.mse_y_settled <= UNDISTURBED_TARGET
+        assert max(m.mse_x, m.mse_y) <= UNDISTURBED_TARGET
+        assert max(m.mse_x_settled, m.mse_y_settled) <= UNDISTURBED_TARGET
         # The start from rest is what the whole-run figure holds; it is still there.
         assert m.mse_x + m.mse_y > m.mse_x_settled + m.mse_y_settled
 
@@ -147,3 +158,11 @@ def test_settled_fields_are_the_tail_means() -> None:
     assert m.mse_y_settled == pytest.approx(0.04)
     short = robot_metrics(t[:4], z[:4], z[:4], z[:4], ex[:4], z[:4], z[:4])
     assert math.isnan(short.mse_x_settled) and math.isnan(short.mse_y_settled)
+
+
+@pytest.mark.parametrize("model_scale", [0.8, 1.25])
+def test_default_gains_tolerate_model_error_without_delay(model_scale: float) -> None:
+    """The lockstep set with the controller's mass and inertia off by -20 % or +25 %."""
+    _, err = _run("eight", 10.0, model_scale=model_scale)
+    assert np.all(np.isfinite(err))
+    assert err[:, -100:].max() < 1e-6  # m, over the last second
