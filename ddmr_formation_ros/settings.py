@@ -169,9 +169,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        "leader_follower (followers track a slot at their offset from the leader's measured "
        "odometry, separation-bearing; the leader tracks its structure slot)"),
     _P("controller.control_point", DOUBLE, 0.05, "Distance l of the control point ahead of A (m)"),
-    _P("controller.outer_gain", DOUBLES, [10.0, 10.0], "Outer-loop gain K = diag(kx, ky) (1/s)"),
-    _P("controller.kp", DOUBLE, 900.0, "CTC wheel-angle gain K_p (1/s^2)"),
-    _P("controller.kd", DOUBLE, 60.0, "CTC wheel-speed gain K_d (1/s)"),
+    _P("controller.outer_gain", DOUBLES, [30.0, 30.0],
+       "Outer-loop gain K = diag(kx, ky) (1/s), lockstep"),
+    _P("controller.kp", DOUBLE, 2500.0, "CTC wheel-angle gain K_p (1/s^2), lockstep"),
+    _P("controller.kd", DOUBLE, 120.0, "CTC wheel-speed gain K_d (1/s), lockstep"),
+    _P("controller.realtime.outer_gain", DOUBLES, [20.0, 20.0],
+       "Outer-loop gain K (1/s) in real-time mode (delay-tolerant set)"),
+    _P("controller.realtime.kp", DOUBLE, 600.0, "CTC K_p (1/s^2) in real-time mode"),
+    _P("controller.realtime.kd", DOUBLE, 37.5, "CTC K_d (1/s) in real-time mode"),
     _P("controller.spring", DOUBLE, 0.0, "Virtual-structure spring k_S on the control point (N/m)"),
     _P("controller.damper", DOUBLE, 0.0, "Virtual-structure damper k_D (N s/m)"),
 )
@@ -282,7 +287,9 @@ class Settings:
         LeaderFollowerController with its offset from the leader, o_i - o_leader (m).
         """
         i = self.robot_index(robot)
-        ctc = CtcController(self.robot, self.gains, self.scenario.control_period)
+        ctc = CtcController(
+            self.robot, self.gains, self.scenario.control_period, self.max_wheel_torque
+        )
         if self.controller_mode != "leader_follower" or i == 0:
             return ctc
         (lx, ly), (ox, oy) = self.formation.offsets[0], self.formation.offsets[i]
@@ -389,6 +396,21 @@ def _nonnegative(name: str, value: float) -> float:
     return value
 
 
+NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+"""What a scenario or robot name may be: a ROS name token (letters, digits, underscores, a
+letter first). Names become namespaces, topics and file names (``runs/<scenario>-<time>``,
+log files), so no ``/``, ``..`` or other character can lead a path out of its directory."""
+
+
+def _name(name: str, value: str) -> str:
+    if not NAME_PATTERN.fullmatch(value):
+        raise ParameterError(
+            name, f"must be a name of letters, digits and underscores, a letter first "
+            f"(as a ROS name), got {value!r}"
+        )
+    return value
+
+
 def _pair(name: str, values: list[float]) -> tuple[float, float]:
     if len(values) != 2:
         raise ParameterError(name, f"must hold 2 numbers, got {len(values)}")
@@ -421,7 +443,7 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
             f"must be <= scenario.control_period ({period}), got {substep}",
         )
     scenario = ScenarioSettings(
-        name=v["scenario.name"],
+        name=_name("scenario.name", v["scenario.name"]),
         duration=duration,
         control_period=period,
         integration_step=substep,
@@ -446,7 +468,9 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         v["noise.wheel_speed_stddev"],
         v["noise.seed"],
     )
-    robots = tuple(v["formation.robots"])
+    robots = tuple(_name("formation.robots", r) for r in v["formation.robots"])
+    if not robots:
+        raise ParameterError("formation.robots", "must name at least one robot, got []")
     offsets = _offsets(v, "formation.shape", "formation.size", robots, custom=True)
     target = None
     if v["formation.morph_shape"]:
@@ -466,11 +490,14 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         v["trajectory.speed"],
         v["trajectory.heading"],
     )
+    # Lockstep has no delay; in real time a command may act up to a period late, which the
+    # lockstep gains do not tolerate (README, "Controller tuning"): each mode has its own set.
+    # Both sets are checked whatever the mode, each value under its own name.
+    gain_sets = {prefix: _gain_set(v, prefix) for prefix in ("controller.", "controller.realtime.")}
+    gain_prefix = "controller." if scenario.time_mode == "lockstep" else "controller.realtime."
     gains = ControllerGains(
         v["controller.control_point"],
-        _pair("controller.outer_gain", v["controller.outer_gain"]),
-        v["controller.kp"],
-        v["controller.kd"],
+        *gain_sets[gain_prefix],
         v["controller.spring"],
         v["controller.damper"],
     )
@@ -499,6 +526,17 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         gains=gains,
         values=v,
     )
+
+
+def _gain_set(v: Mapping[str, Any], prefix: str) -> tuple[tuple[float, float], float, float]:
+    """One gain set (``controller.`` or ``controller.realtime.``): outer_gain [kx, ky] (1/s,
+    each > 0), kp (1/s^2) and kd (1/s), both >= 0; ParameterError names the exact parameter."""
+    name = f"{prefix}outer_gain"
+    kx, ky = _pair(name, v[name])
+    _positive(name, kx)
+    _positive(name, ky)
+    return (kx, ky), _nonnegative(f"{prefix}kp", v[f"{prefix}kp"]), _nonnegative(
+        f"{prefix}kd", v[f"{prefix}kd"])
 
 
 def _controller_mode(v: Mapping[str, Any]) -> str:
@@ -541,6 +579,13 @@ _ParamLoader.add_implicit_resolver(
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
     list("-+0123456789."),
 )
+# ROS 2 (rcl's parser, strtod) also reads nan, inf and infinity, in any case, as doubles:
+# ``-p robot.body_mass:=nan`` is a NaN for a node, so it is one here too ("must be finite").
+_ParamLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[nN][aA][nN]|[iI][nN][fF](?:[iI][nN][iI][tT][yY])?)$"),
+    list("-+nNiI"),
+)
 
 
 def parse_yaml(text: str) -> Any:
@@ -582,7 +627,9 @@ def read_parameter_file(path: str | Path) -> dict[str, Any]:
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         line = f" at line {where.line + 1}" if where is not None else ""
-        raise ParameterError("--config", f"{label} is not valid YAML{line}") from None
+        problem = getattr(exc, "problem", None)  # e.g. a !!python/object tag: refused
+        why = f": {problem}" if problem else ""
+        raise ParameterError("--config", f"{label} is not valid YAML{line}{why}") from None
     if not isinstance(doc, Mapping) or not doc:
         raise ParameterError(
             "--config", f"{label} is not a ROS 2 parameter file (no node sections)"
