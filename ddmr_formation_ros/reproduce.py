@@ -52,6 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .analysis import PushFigures
 from .core.metrics import Metrics, RobotMetrics
 from .settings import SPECS, Settings, check_type, config_dir, load_settings
 
@@ -72,8 +73,9 @@ __all__ = [
 
 MAIN_SCENARIOS: tuple[str, ...] = ("circle", "circle_disturbed", "eight", "eight_disturbed")
 """The paper's four runs (shared/MODEL.md section 5), in the order of the table."""
-PUSH_SCENARIOS: tuple[str, ...] = ("circle_push_vs", "circle_push_sbc")
-"""A robot pushed off the circle, under two controller modes (optional)."""
+PUSH_SCENARIOS: tuple[str, ...] = ("circle_push_vs", "circle_push_vs_open", "circle_push_sbc")
+"""A follower pushed off the circle: virtual structure with and without formation feedback,
+and leader-follower control (optional)."""
 N_ROBOT_SCENARIOS: tuple[str, ...] = ("five_wedge", "ten_polygon")
 """Formations of more than three robots (optional)."""
 OTHER_SCENARIOS: tuple[str, ...] = ("morph", "lemniscate")
@@ -161,6 +163,7 @@ class Outcome:
     metrics: Metrics
     messages: int = 0
     bag_sha256: str = ""
+    push: PushFigures | None = None
 
 
 # ------------------------------------------------------------------------------ scenarios
@@ -689,8 +692,36 @@ def _scenario_section(outcome: Outcome, options: Options, version: str, embed: S
     return [*lines, ""]
 
 
+def _push_summary(push: Sequence[Outcome]) -> list[str]:
+    """One row per push scenario: edge errors, recovery, the cost in tracking time, and how
+    many times smaller the virtual structure's maximum edge error is than leader-follower's."""
+    sbc = [o for o in push if o.plan.settings.controller_mode == "leader_follower"]
+    worst_sbc = sbc[0].metrics.max_edge_error if sbc else None
+    rows = []
+    for o in push:
+        s = o.plan.settings
+        fig = o.push or PushFigures(None, None)
+        lag = (s.scenario.duration - fig.structure_time
+               if fig.structure_time is not None else None)
+        times = ("-" if worst_sbc is None or not o.metrics.max_edge_error
+                 else f"{worst_sbc / o.metrics.max_edge_error:.2f}")
+        rows.append([f"`{o.plan.name}`", f"`{s.controller_mode}`", f"{s.feedback_gain:g}",
+                     _e(o.metrics.max_edge_error), _e(o.metrics.rms_edge_error),
+                     _settle(fig.recovery_time), "-" if lag is None else f"{lag:.2f}", times])
+    lines = _table(["scenario", "controller.mode", "K_F (1/m)", "max edge error (m)",
+                    "RMS edge error (m)", "recovery (s)", "time lost (s)",
+                    "leader-follower max / this max"], rows)
+    lines += ["", "Recovery: from the push's start until the largest edge-length error stays "
+              "under 1 cm for good. Time lost: the scenario's duration minus the structure's "
+              "time s at the end (/formation/progress), what waiting for the pushed robot cost "
+              "the trajectory. The last column is the claim to check: the virtual structure "
+              "with formation feedback keeps the maximum edge-length error at least 3 times "
+              "smaller than leader-follower control."]
+    return lines
+
+
 def _push_section(push: Sequence[Outcome], options: Options, version: str) -> list[str]:
-    lines = ["## Push: one robot pushed off the circle", "",
+    lines = ["## Push: one robot pushed off the circle", "", *_push_summary(push), "",
              "Edge-length errors (ground truth, every sample; an edge's desired length is the "
              "distance between its two slots):", ""]
     rows = []
@@ -814,7 +845,7 @@ def reproduce(
         ReproduceError: bad --scenarios or --out (before anything runs).
         ParameterError: a scenario file or --duration is invalid (before anything runs).
     """
-    from .analysis import metrics_from_bag
+    from .analysis import metrics_from_bag, push_figures
     from .plot import FIGURES, plot_bag
 
     if run_launch is None:
@@ -874,13 +905,16 @@ def reproduce(
             messages = sum(counts.values())
             _say(show, f"{label}: metrics and figures")
             metrics = metrics_from_bag(bag)
+            push = None
+            if plan.name in PUSH_SCENARIOS:
+                push = push_figures(bag, plan.settings.push.start)
             figures = staging / "figures" / plan.name
             for path in plot_bag(bag, figures, show_progress=show):
                 normalize_png(path)
             missing = [f for f in FIGURES if not (figures / f).is_file()]
             if missing:
                 raise ReproduceError(f"{plan.name}: plot wrote no {', '.join(missing)}")
-            outcomes.append(Outcome(plan, metrics, messages, digest))
+            outcomes.append(Outcome(plan, metrics, messages, digest, push))
         report = render_report(outcomes, options, version)
         with open(staging / "REPORT.md", "w", encoding="utf-8", newline="\n") as f:
             f.write(report)

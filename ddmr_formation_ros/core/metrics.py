@@ -159,24 +159,35 @@ def robot_metrics(
     )
 
 
+def edge_errors(
+    actual: np.ndarray, desired: np.ndarray
+) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """Every pair's distance error |(|p_i - p_j|) - (|p_i,d - p_j,d|)| at every sample (m).
+
+    ``actual`` and ``desired`` have shape (N, K, 2) (m). Returns the pairs (i, j), i < j, and
+    the errors, shape (pairs, K). The desired length of an edge is the distance between the
+    two slots at the same sample, so a formation that changes size over time is measured
+    against its own schedule.
+    """
+    n = actual.shape[0]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    errors = np.array([
+        np.abs(np.linalg.norm(actual[i] - actual[j], axis=-1)
+               - np.linalg.norm(desired[i] - desired[j], axis=-1))
+        for i, j in pairs
+    ]).reshape(len(pairs), actual.shape[1])
+    return pairs, errors
+
+
 def edge_metrics(
     names: list[str], actual: np.ndarray, desired: np.ndarray
 ) -> list[EdgeMetrics]:
-    """Every pair's distance error; actual and desired have shape (N, K, 2) (m).
-
-    The desired length of an edge is the distance between the two slots at the same sample,
-    so a formation that changes size over time is measured against its own schedule.
-    """
-    out = []
-    n = len(names)
-    for i in range(n):
-        for j in range(i + 1, n):
-            da = np.linalg.norm(actual[i] - actual[j], axis=-1)
-            dd = np.linalg.norm(desired[i] - desired[j], axis=-1)
-            err = np.abs(da - dd)
-            out.append(EdgeMetrics(names[i], names[j], float(np.sqrt(np.mean(err**2))),
-                                   float(np.max(err))))
-    return out
+    """Every pair's RMS and max distance error (see :func:`edge_errors`; shapes (N, K, 2))."""
+    pairs, errors = edge_errors(actual, desired)
+    return [
+        EdgeMetrics(names[i], names[j], float(np.sqrt(np.mean(err**2))), float(np.max(err)))
+        for (i, j), err in zip(pairs, errors, strict=True)
+    ]
 
 
 def format_table(m: Metrics) -> str:
