@@ -775,6 +775,11 @@ def figure_torques(data: PlotData, split: Split) -> Figure:
     return fig
 
 
+MAX_EDGE_LEGEND = 10
+"""Up to this many edges (5 robots) formation.png names each edge in its legend; beyond, it
+draws the largest error over the edges in black and names no edge."""
+
+
 def figure_formation(data: PlotData, split: Split) -> Figure:
     """formation.png: each inter-robot distance vs its desired length (m), and the error."""
     fig = _new_figure(7.0)
@@ -794,21 +799,35 @@ def figure_formation(data: PlotData, split: Split) -> Figure:
     colors = _colors(len(pairs))
     zoom = _Zoom(split, data.duration)
     desired_all = []
+    few = len(pairs) <= MAX_EDGE_LEGEND
+    worst = np.zeros_like(t)
     for k, ((i, j), c) in enumerate(zip(pairs, colors, strict=True)):
         name = f"{data.robots[i].name}–{data.robots[j].name}"
         actual = np.hypot(xs[i] - xs[j], ys[i] - ys[j])
         desired = np.hypot(xds[i] - xds[j], yds[i] - yds[j])
         desired_all.append(desired)
+        worst = np.fmax(worst, np.abs(actual - desired))
         # Edges of equal length lie on top of each other: the earlier ones are drawn wider.
-        width = 1.4 + 4.0 * (len(pairs) - 1 - k) / max(len(pairs) - 1, 1)
-        top.plot(t, actual, "-", color=c, lw=width, label=name, zorder=2 + k)
+        width = 1.4 + 4.0 * (len(pairs) - 1 - k) / max(len(pairs) - 1, 1) if few else 1.0
+        top.plot(t, actual, "-", color=c, lw=width, label=name if few else None, zorder=2 + k)
         top.plot(t, desired, "--", color="black", lw=0.9, zorder=10 + len(pairs))
-        zoom.plot((left, right), t, actual - desired, color=c, label=name)
+        zoom.plot((left, right), t, actual - desired, color=c,
+                  label=name if few else "_nolegend_", lw=1.2 if few else 0.8)
+    if not few:
+        # Too many edges to name: the envelope is what to read, the colours only separate.
+        zoom.plot((left, right), t, worst, color="black", label="largest |error| over the edges",
+                  lw=1.6)
+        top.plot([], [], "-", color=colors[len(colors) // 2], lw=1.0,
+                 label=f"{len(pairs)} edges (colour: edge index)")
+        left.legend(loc="upper right", fontsize=8, frameon=False)
     top.plot([], [], "--", color="black", lw=0.9, label="desired (slots)")
     top.set_ylabel("edge length (m)")
     top.set_xlabel("time (s)")
-    top.set_title("inter-robot distances (solid) and desired lengths (dashed)", fontsize=11)
-    top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    top_fig.suptitle("inter-robot distances (solid) and desired lengths (dashed)", fontsize=11)
+    if few:
+        top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    else:
+        top.legend(loc="lower right", fontsize=8, framealpha=0.9)
     desired_values = np.concatenate(desired_all)
     desired_values = desired_values[np.isfinite(desired_values)]
     if desired_values.size:

@@ -374,18 +374,23 @@ class RobotRun:
 
 @dataclass(frozen=True)
 class RunData:
-    """Every robot found in a bag, sorted by name."""
+    """Every robot found in a bag, in natural name order (robot2 before robot10)."""
 
     path: Path
     robots: dict[str, RobotRun]
 
     @property
     def names(self) -> list[str]:
-        """Robot names, sorted."""
+        """Robot names, in natural order."""
         return list(self.robots)
 
 
 _GROUND_TRUTH = re.compile(r"^/(?P<robot>.+)/ground_truth$")
+
+
+def natural_key(name: str) -> list[str | int]:
+    """Sort key putting robot2 before robot10 (digit runs compare as numbers)."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
 
 
 _NAN3 = (math.nan, math.nan, math.nan)
@@ -448,9 +453,12 @@ def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
         order = np.argsort(log_time, kind="stable")
         merged[topic] = _last_per_stamp(stamps[order], values[order])
     robots = sorted(
-        m.group("robot")
-        for topic in merged
-        if (m := _GROUND_TRUTH.match(topic)) and f"/{m.group('robot')}/reference" in merged
+        (
+            m.group("robot")
+            for topic in merged
+            if (m := _GROUND_TRUTH.match(topic)) and f"/{m.group('robot')}/reference" in merged
+        ),
+        key=natural_key,
     )
     runs: dict[str, RobotRun] = {}
     for robot in robots:
@@ -511,9 +519,13 @@ def _read_run_records(path: Path) -> RunData:
     """:func:`read_run` reading every record of the wanted topics (any readable bag)."""
     with open_bag(path) as bag:
         robots = sorted(
-            m.group("robot")
-            for topic in bag.topics
-            if (m := _GROUND_TRUTH.match(topic)) and f"/{m.group('robot')}/reference" in bag.topics
+            (
+                m.group("robot")
+                for topic in bag.topics
+                if (m := _GROUND_TRUTH.match(topic))
+                and f"/{m.group('robot')}/reference" in bag.topics
+            ),
+            key=natural_key,
         )
         actual: dict[str, dict[int, tuple[float, float, float]]] = {r: {} for r in robots}
         desired: dict[str, dict[int, SlotReference | None]] = {r: {} for r in robots}
