@@ -28,7 +28,8 @@ def simulate(
     ``bag_options`` are :class:`~ddmr_formation_ros.bag.writer.BagWriter` keywords
     (``max_bag_size`` bytes, ``max_bag_duration`` s, ``chunk_size`` bytes, ``compression``).
     On KeyboardInterrupt the bag written so far is closed (readable) and the interrupt re-raised.
-    Returns the bag directory.
+    Returns the bag directory as written (absolute, its parent resolved: see
+    :func:`~ddmr_formation_ros.bag.writer.bag_directory`).
     """
     robots = settings.robots
     clock = protocol.StepClock.from_periods(
@@ -72,4 +73,4 @@ def simulate(
             progress.update(settings.scenario.duration)
         finally:
             progress.done()
-    return Path(out)
+    return bag.path

@@ -274,15 +274,36 @@ def read_stamp(data: bytes) -> int:
     return sec * _NS + nsec
 
 
+def _checked_stamp(data: bytes, what: str) -> int:
+    """header.stamp (ns), or WireError when it is truncated or its nanosec is >= 1e9 (such a
+    stamp is not a valid builtin_interfaces/Time and could alias a real one: 0 s + 1e10 ns)."""
+    try:
+        sec, nsec = _TIME.unpack_from(data, 4)
+    except struct.error:
+        raise WireError(f"{what}: message is truncated") from None
+    if nsec >= _NS:
+        raise WireError(f"{what}: field 'header.stamp.nanosec' is {nsec}, must be < 1e9")
+    return sec * _NS + nsec
+
+
 def _finite(what: str, names: tuple[str, ...], values: tuple[float, ...]) -> None:
     for name, v in zip(names, values, strict=True):
         if not math.isfinite(v):
             raise WireError(f"{what}: field '{name}' is not finite ({v})")
 
 
+QUATERNION_TOLERANCE = 1e-3
+"""A quaternion whose squared norm differs from 1 by more than this is rejected (tf2 warns
+about such "denormalized" quaternions; the yaw formula below assumes a unit one)."""
+
+
 def _yaw(x: float, y: float, z: float, w: float, what: str, field: str) -> float:
-    if x == 0.0 and y == 0.0 and z == 0.0 and w == 0.0:
-        raise WireError(f"{what}: field '{field}' is a zero quaternion")
+    """Yaw (rad) of a unit quaternion; WireError naming the field if it is not one."""
+    norm2 = x * x + y * y + z * z + w * w
+    if abs(norm2 - 1.0) > QUATERNION_TOLERANCE:
+        kind = ("a zero quaternion" if norm2 == 0.0
+                else f"not a unit quaternion (norm {math.sqrt(norm2):.6g})")
+        raise WireError(f"{what}: field '{field}' is {kind}")
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
@@ -293,7 +314,7 @@ _ODOM_FIELDS = ("pose.position.x", "pose.position.y", "pose.orientation.x", "pos
 def decode_odometry(data: bytes) -> tuple[int, Pose2D]:
     """(stamp ns, Pose2D) of a serialized nav_msgs/Odometry; WireError naming a bad field."""
     r = _Reader(data, "Odometry")
-    stamp = read_stamp(data)
+    stamp = _checked_stamp(data, "Odometry")
     r.pos = 8
     r.string()
     r.string()
@@ -306,7 +327,7 @@ def decode_odometry(data: bytes) -> tuple[int, Pose2D]:
 
 def _joint_arrays(data: bytes, what: str) -> tuple[int, tuple[int, int], list[tuple[float, ...]]]:
     r = _Reader(data, what)
-    stamp = read_stamp(data)
+    stamp = _checked_stamp(data, what)
     r.pos = 8
     r.string()
     n = r.u32()
@@ -358,11 +379,17 @@ _REF_FIELDS = ("transforms[0].translation.x", "transforms[0].translation.y",
                "accelerations[0].angular.z")
 
 
+def _one(what: str, field: str, count: int) -> None:
+    """The contract's reference holds exactly one point with one of each (INTERFACES.md)."""
+    if count != 1:
+        raise WireError(f"{what}: field '{field}' must hold exactly 1 element, got {count}")
+
+
 def decode_reference(data: bytes, joint: str | None = None) -> tuple[int, SlotReference]:
     """(stamp ns, SlotReference) of a serialized reference (first joint, first point)."""
     what = "reference"
     r = _Reader(data, what)
-    stamp = read_stamp(data)
+    stamp = _checked_stamp(data, what)
     r.pos = 8
     r.string()
     n = r.u32()
@@ -371,14 +398,11 @@ def decode_reference(data: bytes, joint: str | None = None) -> tuple[int, SlotRe
         raise WireError(f"{what}: field 'joint_names' must hold one joint, got {names}")
     if joint is not None and names[0] != joint:
         raise WireError(f"{what}: field 'joint_names' is {names}, expected ['{joint}']")
-    if r.u32() < 1:
-        raise WireError(f"{what}: field 'points' is empty")
+    _one(what, "points", r.u32())
     values = []
     for field, count in (("transforms", 7), ("velocities", 6), ("accelerations", 6)):
-        if r.u32() < 1:
-            raise WireError(f"{what}: field 'points[0].{field}' is empty")
+        _one(what, f"points[0].{field}", r.u32())
         values.append(r.doubles(count))
-        # Further elements (if any) are ignored; only the first is read.
     (tx, ty, _, qx, qy, qz, qw), (vx, vy, _, _, _, wz), (ax, ay, _, _, _, az) = values
     _finite(what, _REF_FIELDS, (tx, ty, qx, qy, qz, qw, vx, vy, wz, ax, ay, az))
     theta = _yaw(qx, qy, qz, qw, what, "transforms[0].rotation")

@@ -102,16 +102,20 @@ class PlayOptions:
         if not self.bag:
             raise BagError("no bag given (bag.path)")
         if not (math.isfinite(self.rate) and self.rate > 0):
-            raise BagError(f"rate must be a number > 0, got {self.rate:g}")
+            raise BagError(f"play.rate (--rate): rate must be a number > 0, got {self.rate:g}")
         if not (math.isfinite(self.clock_hz) and self.clock_hz >= 0):
-            raise BagError(f"clock rate must be >= 0 Hz (0 = no clock), got {self.clock_hz:g}")
+            raise BagError(f"play.clock (--clock): clock rate must be >= 0 Hz (0 = no clock), "
+                           f"got {self.clock_hz:g}")
         if not (math.isfinite(self.start_offset) and self.start_offset >= 0):
-            raise BagError(f"start offset must be >= 0 s, got {self.start_offset:g}")
+            raise BagError(f"play.start_offset (--start-offset): start offset must be >= 0 s, "
+                           f"got {self.start_offset:g}")
         if math.isnan(self.wait_for_subscribers) or self.wait_for_subscribers < 0:
             raise BagError(
-                f"wait for subscribers must be >= 0 s, got {self.wait_for_subscribers:g}"
+                "play.wait_for_subscribers (--wait-for-subscribers): wait for subscribers "
+                f"must be >= 0 s, got {self.wait_for_subscribers:g}"
             )
-        for label, pattern in (("regex", self.regex), ("exclude regex", self.exclude_regex)):
+        for label, pattern in (("play.regex (--regex)", self.regex),
+                               ("play.exclude_regex (--exclude-regex)", self.exclude_regex)):
             _compile(label, pattern)
         parse_remaps(self.remap)
 

@@ -597,9 +597,15 @@ class _JazzyWriter(Writer):
         max_bag_duration_ns: int,
         chunk_size: int,
         compression: str,
+        exists: bool = False,
     ) -> None:
-        """Prepare the bag ``path`` (created by :meth:`open`); options as :class:`BagWriter`."""
-        super().__init__(path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        """Prepare the bag ``path`` (created by :meth:`open` unless ``exists``: an empty
+        directory that BagWriter checked); options as :class:`BagWriter`."""
+        # rosbags refuses an existing directory; check_target has made that decision already.
+        super().__init__(path / "metadata.yaml" if exists else path, version=BAG_VERSION,
+                         storage_plugin=StoragePlugin.MCAP)
+        self.path, self.metapath = path, path / "metadata.yaml"
+        self.exists = exists
         self.max_bag_size = max_bag_size
         self.max_bag_duration_ns = max_bag_duration_ns
         self.chunk_size = chunk_size
@@ -608,14 +614,15 @@ class _JazzyWriter(Writer):
         self.files: list[_FileInfo] = []
 
     def open(self) -> None:
-        """Create the directory and the first data file ``<dir>/<dir>_0.mcap``.
+        """Create the directory (unless it was found empty) and the first data file
+        ``<dir>/<dir>_0.mcap``.
 
         Raises:
-            WriterError: the directory exists.
+            WriterError: the directory exists (and was not found empty before).
             OSError: it cannot be created.
         """
         try:
-            self.path.mkdir(mode=0o755, parents=True)
+            self.path.mkdir(mode=0o755, parents=True, exist_ok=self.exists)
         except FileExistsError:
             raise WriterError(f"{self.path} exists already, not overwriting.") from None
         storage = McapFile(_file_name(self.path, 0), self.chunk_compression, self.chunk_size)
@@ -725,21 +732,47 @@ class _JazzyWriter(Writer):
 # ------------------------------------------------------------------------------- BagWriter
 
 
-def _check_target(path: Path) -> None:
-    """Refuse an existing file or non-empty directory; remove an empty one (creating nothing).
+LOG_DIR_NAME = "logs"
+"""The one entry a bag directory may hold before the bag is written: the launcher puts every
+node's log into ``<bag>/logs/`` (so a run writes nothing outside the directory the user named)
+and starts the recorder after creating it. Readers only open the files metadata.yaml lists."""
+
+
+def bag_directory(path: str | os.PathLike[str]) -> Path:
+    """The bag directory ``path`` as the system will create it: absolute, with its parent
+    resolved (``..`` and symbolic links in the parent, as the kernel follows them) and the last
+    component kept, so that :func:`check_target` sees a symbolic link there.
+
+    Creating ``a/x/../bag`` with a missing ``x`` would otherwise make ``a/x`` on the way.
 
     Raises:
-        BagError: ``path`` exists and is not an empty directory.
+        BagError: the path does not end in a directory name (``/``, ``..``).
     """
+    given = Path(path)
+    if given.name in ("", ".", ".."):
+        raise BagError(f"{path}: a bag path must end in the name of the directory to create")
+    return Path(os.path.abspath(given.parent)).resolve() / given.name
+
+
+def check_target(path: Path) -> bool:
+    """Refuse a symbolic link, an existing file or a non-empty directory (creating nothing).
+
+    A directory that holds nothing but the launcher's :data:`LOG_DIR_NAME` directory counts as
+    empty. Returns True when ``path`` is an existing (empty) directory, to be used as is.
+
+    Raises:
+        BagError: ``path`` is a symbolic link, or exists and is not an empty directory.
+    """
+    if path.is_symlink():
+        raise BagError(f"{path}: is a symbolic link; give the bag directory itself")
     if path.is_dir():
-        try:
-            next(path.iterdir())
-        except StopIteration:
-            path.rmdir()  # rosbags creates the directory itself
-            return
+        entries = list(path.iterdir())
+        if all(e.name == LOG_DIR_NAME and e.is_dir() and not e.is_symlink() for e in entries):
+            return True
         raise BagError(f"{path}: directory exists and is not empty; choose a new bag path")
-    if path.exists() or path.is_symlink():
+    if path.exists():
         raise BagError(f"{path}: exists and is not a directory; choose a new bag path")
+    return False
 
 
 class BagWriter:
@@ -783,14 +816,15 @@ class BagWriter:
                 (nothing is created), or it cannot be created.
         """
         check_options(max_bag_size, max_bag_duration, chunk_size, compression)
-        self.path = Path(path)
-        _check_target(self.path)
+        self.path = bag_directory(path)
+        exists = check_target(self.path)
         self._writer = _JazzyWriter(
             self.path,
             max_bag_size,
             round(max_bag_duration * 1e9),
             chunk_size,
             compression,
+            exists,
         )
         try:
             self._writer.open()

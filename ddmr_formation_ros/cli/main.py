@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,10 +27,9 @@ class CliError(Exception):
 
 def _prepare_environment() -> None:
     """Defaults every ROS process of ours needs: localhost discovery and the ament index."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    prefixes = os.environ.get("AMENT_PREFIX_PATH", "")
-    if sys.prefix not in prefixes.split(os.pathsep):
-        os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (sys.prefix, prefixes) if p)
+    from ..ros_env import apply_ros_defaults
+
+    apply_ros_defaults()
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -88,9 +86,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     out = Path(args.out)
-    simulate(settings, out, show_progress=not args.quiet, bag_options=_bag_options(args))
+    written = simulate(settings, out, show_progress=not args.quiet,
+                       bag_options=_bag_options(args))
     print(f"bag: {out}")
-    print(format_table(metrics_from_bag(out)))
+    print(format_table(metrics_from_bag(written)))
     return 0
 
 
@@ -104,6 +103,7 @@ def _default_bag(name: str) -> Path:
 def cmd_launch(args: argparse.Namespace) -> int:
     from ..analysis import metrics_from_bag
     from ..core.metrics import format_table
+    from ..launcher.graph import check_only, records_here
     from ..launcher.launch import launch
     from ..settings import load_settings
 
@@ -112,18 +112,26 @@ def cmd_launch(args: argparse.Namespace) -> int:
         overrides["scenario.time_mode"] = "realtime"
     settings, params_file = load_settings(args.scenario, args.config, overrides)
     bag = None if args.no_bag else Path(args.bag or _default_bag(settings.scenario.name))
-    if bag is not None and bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
-        raise CliError(f"{bag}: exists and is not empty; choose a new bag path")
+    only = args.only or ()
+    try:
+        check_only(settings, only, bag is not None)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if bag is not None:  # a symlink, a file, a non-empty directory: one line (BagError)
+        from ..bag.writer import bag_directory, check_target
+
+        bag = bag_directory(bag)
+        check_target(bag)
     # The recorder's own parameters (bag.*) go to bag_recorder_node only (launcher.graph).
     recorder = {f"bag.{name}": value for name, value in _bag_options(args).items()}
     result = launch(settings, params_file.resolve(), {**overrides, **recorder}, bag,
-                    args.only or (),
+                    only,
                     show_progress=not args.quiet, composed=args.composed)
     if result.code != 0:
         if bag is not None and bag.exists():
             print(f"bag (up to the failure): {bag}", file=sys.stderr)
         return result.code
-    if bag is not None:
+    if bag is not None and records_here(only):  # else the recorder runs on another host
         print(f"bag: {bag}")
         print(format_table(metrics_from_bag(bag)))
     return 0
@@ -160,6 +168,10 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from ..bench import run_bench, run_scaling
 
+    if args.realtime_capacity:
+        from ..capacity import run_capacity
+
+        return run_capacity(args)
     if args.robots:
         return run_scaling(args)
     return run_bench(args)
@@ -210,7 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--composed", action="store_true",
                    help="planner, controllers and plants in one process (several times faster)")
     p.add_argument("--only", action="append", metavar="PART",
-                   help="start only this part (a robot name, planner or recorder); repeatable")
+                   help="start only this part of the graph, for running it across hosts: a "
+                        "robot name (its plant and controller), planner or recorder; "
+                        "repeatable. Every host gives the same scenario, ROS_DOMAIN_ID and "
+                        "--bag/--no-bag choice; see README 'Running across hosts'")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     _add_bag_args(p)
     p.set_defaults(func=cmd_launch)
@@ -225,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name in _COMMAND_MODULES:
         importlib.import_module(f"{__package__}.{name}").register(sub)
 
-    p = sub.add_parser("bench", help="benchmarks: offline real-time factor")
+    p = sub.add_parser("bench", help="benchmarks: real-time factors, scaling, real-time capacity")
     p.add_argument("--scenario", default="circle")
     p.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
     p.add_argument("--runs", type=int, default=5, help="runs; the median is reported")
@@ -235,6 +250,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", metavar="N,N,...",
                    help="scaling mode: the scenario with N robots on a polygon for each N "
                         "(e.g. 3,5,10): real-time factor and wall ms per step (and per robot)")
+    p.add_argument("--realtime-capacity", action="store_true",
+                   help="run the real-time graph with each N of --robots (default "
+                        "3,5,10,15,20) for --duration s, with and without the recorder: "
+                        "control-period jitter, missed periods, CPU, the largest N that holds")
+    p.add_argument("--recorder", choices=("both", "on", "off"), default="both",
+                   help="--realtime-capacity: runs with the recorder, without, or both")
+    p.add_argument("--composed", action="store_true",
+                   help="--realtime-capacity: planner, controllers and plants in one process")
     p.set_defaults(func=cmd_bench)
     return parser
 

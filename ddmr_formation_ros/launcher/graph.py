@@ -60,6 +60,27 @@ def param_text(value: Any) -> str:
     return str(value)
 
 
+def graph_parts(settings: Settings) -> tuple[str, ...]:
+    """The parts ``--only`` selects from: ``planner``, ``recorder`` and every robot name."""
+    return ("planner", "recorder", *settings.robots)
+
+
+def records_here(only: Sequence[str]) -> bool:
+    """Whether a selection runs the recorder on this host (an empty one runs everything)."""
+    return not only or "recorder" in only
+
+
+def check_only(settings: Settings, only: Sequence[str], record: bool) -> None:
+    """Raise ValueError (one line naming ``--only``) for a part that is not in the graph, or
+    for a selection that would start no process (only the recorder, without a bag)."""
+    parts = graph_parts(settings)
+    unknown = [p for p in only if p not in parts]
+    if unknown:
+        raise ValueError(f"--only {unknown[0]}: not a part of the graph ({', '.join(parts)})")
+    if only and set(only) == {"recorder"} and not record:
+        raise ValueError("--only recorder: nothing to start without a bag (--no-bag)")
+
+
 def graph_nodes(
     settings: Settings,
     overrides: Mapping[str, Any],
@@ -70,13 +91,17 @@ def graph_nodes(
     """The node processes of the graph, recorder first, plants last.
 
     ``only`` selects a subset for running the graph across hosts: robot names (their plant and
-    controller), ``planner`` and ``recorder``; empty means everything. ``composed`` puts the
+    controller), ``planner`` and ``recorder`` (:func:`graph_parts`, checked by
+    :func:`check_only`); empty means everything. With a ``bag``, every selected node counts
+    the recorder among its peers (``graph.record``) even where the recorder runs on another
+    host, so the hosts of one graph agree on it. ``composed`` puts the
     planner, controllers and plants into one ``formation_container`` process (the recorder
     keeps its own, so it runs on the other core). Overrides named ``bag.*`` (the recorder's
     own parameters, :data:`RECORDER_PARAMS`: ``bag.max_bag_size`` bytes,
     ``bag.max_bag_duration`` s, ``bag.chunk_size`` bytes, ``bag.compression``) go to the
     recorder only; the other nodes get the scenario's parameters.
     """
+    check_only(settings, only, bag is not None)
     want = set(only)
     params = {k: v for k, v in overrides.items() if not k.startswith("bag.")}
     params["graph.record"] = bag is not None

@@ -20,7 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..bag.writer import LOG_DIR_NAME, bag_directory
 from ..progress import Progress
+from ..ros_env import apply_ros_defaults
 from ..settings import Settings
 from .graph import graph_nodes
 from .supervisor import Child, Supervisor
@@ -53,11 +55,7 @@ class LaunchResult:
 @contextlib.contextmanager
 def ros_environment() -> Iterator[dict[str, str]]:
     """The children's environment: localhost discovery and a domain id of our own by default."""
-    env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    prefixes = env.get("AMENT_PREFIX_PATH", "")
-    if sys.prefix not in prefixes.split(os.pathsep):
-        env["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (sys.prefix, prefixes) if p)
+    env = dict(apply_ros_defaults(dict(os.environ)))
     env["PYTHONUNBUFFERED"] = "1"
     if "ROS_DOMAIN_ID" in env:
         yield env
@@ -77,6 +75,16 @@ class _Interrupted(Exception):
     pass
 
 
+def _ends_when_stopped(settings: Settings, workers: Sequence[Child]) -> bool:
+    """Whether being stopped (SIGINT/SIGTERM) is the normal end of this host's part of the
+    graph: a host with only the recorder, or, in real time, a host without the planner (the
+    time keeper runs on another host, see README "Running across hosts")."""
+    if not workers:
+        return True
+    realtime = settings.scenario.time_mode == "realtime"
+    return realtime and not any(c.spec.executable in _TIME_KEEPERS for c in workers)
+
+
 def launch(
     settings: Settings,
     params_file: Path,
@@ -87,9 +95,15 @@ def launch(
     log_dir: Path | None = None,
     composed: bool = False,
 ) -> LaunchResult:
-    """Run the graph to the end of the scenario; returns how it ended (never leaves a process)."""
+    """Run the graph to the end of the scenario; returns how it ended (never leaves a process).
+
+    Node logs go to ``log_dir``, by default into the bag directory, ``<bag>/logs/`` (nothing
+    is written outside the directory the user named), or ``runs/logs`` without a bag.
+    """
+    if bag is not None:
+        bag = bag_directory(bag)
     if log_dir is None:
-        log_dir = (bag.parent / f"{bag.name}_logs") if bag is not None else Path("runs") / "logs"
+        log_dir = bag / LOG_DIR_NAME if bag is not None else Path("runs") / "logs"
     progress = Progress(f"launch {settings.scenario.name}", settings.scenario.duration,
                         enabled=show_progress)
 
@@ -124,13 +138,15 @@ def launch(
             realtime = settings.scenario.time_mode == "realtime"
             keepers = [c for c in workers if c.spec.executable in _TIME_KEEPERS] or workers
             awaited = keepers if realtime else workers
+            # A host with only the recorder (--only recorder) records until it is stopped
+            # (SIGINT/SIGTERM), which is then its normal end (_ends_when_stopped).
             failed = None
             while True:
                 for c in sup.children:
                     if c.returncode not in (None, 0):
                         failed = c
                         break
-                if failed is not None or all(c.returncode == 0 for c in awaited):
+                if failed is not None or (awaited and all(c.returncode == 0 for c in awaited)):
                     break
                 time.sleep(0.05)
             if failed is None and realtime:
@@ -140,6 +156,10 @@ def launch(
             if failed is not None:
                 reason = f"node {failed.spec.label} {failed.describe_exit()}: {failed.last_error()}"
                 print(f"launch: {reason}", file=sys.stderr, flush=True)
+                for c in sup.running():
+                    if c.is_stopped():  # the likely cause of a timeout: say so
+                        print(f"launch: node {c.spec.label} is stopped (SIGSTOP): it did not "
+                              "run since", file=sys.stderr, flush=True)
                 print("launch: stopping the other nodes", file=sys.stderr, flush=True)
                 sup.stop([c for c in workers if c is not failed])
                 sup.stop(recorders, grace=10.0)
@@ -153,8 +173,13 @@ def launch(
             return result(EXIT_OK)
         except _Interrupted:
             progress.done()
-            print("launch: interrupted, stopping the graph", file=sys.stderr, flush=True)
             workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
+            if _ends_when_stopped(settings, workers):
+                sup.stop(workers)
+                sup.stop([c for c in sup.children if c not in workers], grace=30.0)
+                if all(c.returncode == 0 for c in sup.children):
+                    return result(EXIT_OK)
+            print("launch: interrupted, stopping the graph", file=sys.stderr, flush=True)
             sup.stop(workers)
             sup.stop([c for c in sup.children if c not in workers], grace=10.0)
             return result(EXIT_INTERRUPTED, "interrupted")

@@ -56,6 +56,14 @@ class Child:
                 return f"was killed by signal {-rc}"
         return f"exited with status {rc}"
 
+    def is_stopped(self) -> bool:
+        """True while the process is stopped (SIGSTOP, SIGTSTP: state T in /proc/<pid>/stat)."""
+        try:
+            stat = Path(f"/proc/{self.process.pid}/stat").read_text()
+        except OSError:
+            return False
+        return stat.rpartition(")")[2].split()[0] in ("T", "t")
+
     def last_error(self) -> str:
         """The most telling line of its output: the last error line, else the last line."""
         for line in reversed(self.tail):
@@ -117,7 +125,11 @@ class Supervisor:
         return [c for c in self.children if c.returncode is None]
 
     def stop(self, children: list[Child], grace: float = 5.0) -> None:
-        """SIGINT, then SIGTERM after ``grace`` s, then SIGKILL; waits until each has ended."""
+        """SIGINT, then SIGTERM after ``grace`` s, then SIGKILL; waits until each has ended.
+
+        Each signal is followed by SIGCONT: a stopped process (SIGSTOP) acts on SIGINT and
+        SIGTERM only once continued, so without it a stopped node would wait for the SIGKILL.
+        """
         for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 2.0), (signal.SIGKILL, 5.0)):
             alive = [c for c in children if c.returncode is None]
             if not alive:
@@ -125,6 +137,7 @@ class Supervisor:
             for c in alive:
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(c.process.pid, sig)
+                    os.kill(c.process.pid, signal.SIGCONT)
             deadline = time.monotonic() + wait
             for c in alive:
                 with contextlib.suppress(subprocess.TimeoutExpired):

@@ -60,6 +60,7 @@ from ..bag.player import (
     options_from_parameters,
 )
 from ..bag.reader import open_bag
+from ..ros_env import apply_ros_defaults
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 
@@ -317,6 +318,7 @@ def run_player(options: PlayOptions | None = None, args: list[str] | None = None
         stop["requested"] = True
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    apply_ros_defaults()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: BagPlayerNode | None = None
     executor: SingleThreadedExecutor | None = None

@@ -32,6 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 from .. import protocol as proto
 from ..bag.errors import BagError
 from ..bag.writer import DEFAULT_CHUNK_SIZE, BagWriter, check_options, qos_yaml
+from ..ros_env import apply_ros_defaults
 
 _TIME = struct.Struct("<iI")
 # Offset of the first builtin_interfaces/Time in the CDR payload, after the 4-byte encapsulation
@@ -47,6 +48,8 @@ _STAMP_OFFSET = {
     "visualization_msgs/msg/MarkerArray": 8,
 }
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+_DRAIN_MAX = 2.0
+"""After a stop request, the longest the recorder goes on taking delivered messages (s)."""
 
 
 def message_class(msgtype: str) -> type:
@@ -88,6 +91,9 @@ class BagRecorderNode(Node):
             self.exclude = re.compile(exclude)
         except re.error as exc:
             raise BagError(f"parameter 'bag.exclude': not a regular expression: {exc}") from None
+        if mode not in ("lockstep", "realtime"):
+            raise BagError(f"parameter 'scenario.time_mode': must be lockstep or realtime, "
+                           f"got {mode!r}")
         self.lockstep = mode == "lockstep"
         check_options(max_size, max_duration, chunk_size, compression,
                       label=lambda name: f"parameter 'bag.{name}'")
@@ -101,8 +107,12 @@ class BagRecorderNode(Node):
         self.discover()
 
     def _param(self, name: str, default: str, description: str) -> str:
-        descriptor = ParameterDescriptor(description=description)
-        return str(self.declare_parameter(name, default, descriptor).value)
+        """Declare a string parameter; any other type is refused by name (one line)."""
+        descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
+        value = self.declare_parameter(name, default, descriptor).value
+        if not isinstance(value, str):
+            raise BagError(f"parameter '{name}': must be a string, got {value!r}")
+        return value
 
     def _number(self, name: str, default: int | float, description: str) -> Any:
         """Declare a numeric parameter; 3 is accepted for 3.0 and 1e6 for 1000000.
@@ -197,6 +207,7 @@ def main(args: list[str] | None = None) -> None:
 
 
 def _main(args: list[str] | None) -> None:
+    apply_ros_defaults()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = {"requested": False}
 
@@ -226,9 +237,11 @@ def _main(args: list[str] | None) -> None:
                 node.discover()
                 executor.spin_once(timeout_sec=0.0)
                 next_discovery = now + 0.1
-        # Take what DDS has already delivered: stop once nothing came for 0.3 s.
-        node.last_receipt = time.monotonic()
-        while time.monotonic() - node.last_receipt < 0.3:
+        # Take what DDS has already delivered: stop once nothing came for 0.3 s, or after
+        # 2 s at most (publishers on other hosts may go on: real time across hosts).
+        node.last_receipt = stopping = time.monotonic()
+        while (time.monotonic() - node.last_receipt < 0.3
+               and time.monotonic() - stopping < _DRAIN_MAX):
             if node.drain() == 0:
                 time.sleep(0.01)
     finally:

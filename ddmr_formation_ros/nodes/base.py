@@ -14,6 +14,7 @@ from __future__ import annotations
 import array
 import math
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -27,7 +28,9 @@ from rclpy.publisher import Publisher
 
 from .. import protocol as proto
 from ..core.errors import ParameterError
+from ..ros_env import apply_ros_defaults
 from ..settings import PARAMETERS, Settings, settings_from_values
+from .rejects import RejectLog
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_TIMEOUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
@@ -54,6 +57,7 @@ class FormationNode(Node):
         super().__init__(name, **node_options)
         self.settings = declare_settings(self)
         self.exit_code: int | None = None
+        self.rejects = RejectLog(self.get_logger().warning)
         self._gate: list[tuple[Publisher, int]] = []
         self._gate_open = False
         self._pending: Callable[[], None] | None = None
@@ -125,16 +129,21 @@ class FormationNode(Node):
         )
 
     # -- lockstep waiting -----------------------------------------------------------------
-    def is_current(self, what: str, stamp: int) -> bool:
+    def is_current(self, topic: str, stamp: int) -> bool:
         """True if a message stamped ``stamp`` (ns) belongs to this node's current step;
-        otherwise it is logged and ignored (a stale, repeated or future message)."""
+        otherwise it is rejected (rate-limited warning): a stale or repeated message of a past
+        step, or one of a step not reached yet (in lockstep no input can be ahead)."""
         expected = self.clock.stamp(self.k)
         if stamp == expected:
             return True
-        self.get_logger().warning(
-            f"ignored {what} stamped {stamp * 1e-9:.3f} s, expected {expected * 1e-9:.3f} s"
-        )
+        when = "a past step" if stamp < expected else "a step not reached yet"
+        self.rejects.reject(topic, f"stamped {stamp * 1e-9:.3f} s, from {when} "
+                                   f"(expected {expected * 1e-9:.3f} s)")
         return False
+
+    def topic(self, name: str) -> str:
+        """Full name of a topic of this node (wheel_torque_cmd -> /robot1/wheel_torque_cmd)."""
+        return self.resolve_topic_name(name)
 
     def waiting(self, describe: Callable[[], str] | None) -> None:
         """Say what the node now waits for (None: nothing); restarts the timeout clock."""
@@ -148,16 +157,25 @@ class FormationNode(Node):
         now = time.monotonic()
         if not self._gate_open:
             if now - self._gate_started > self.settings.graph.start_timeout:
+                # Name the unmatched subscribers and the step-0 inputs not come (a publisher's
+                # node that never started leaves its subscribers matched but waiting).
+                missing = self.gate_missing()
+                what = "; ".join([*([f"peers: {missing}"] if missing else []),
+                                  *([self._waiting_for()] if self._waiting_for else [])])
                 self.fail(
                     EXIT_TIMEOUT,
-                    f"timed out after {self.settings.graph.start_timeout:g} s waiting for peers: "
-                    f"{self.gate_missing()}",
+                    f"timed out after {self.settings.graph.start_timeout:g} s waiting for {what}",
                 )
             return
+        # Step 0's inputs come once every peer has started (own gate open is not theirs):
+        # that first wait is a start, bounded by graph.start_timeout as well.
         timeout = self.settings.scenario.step_timeout
+        if self.k == 0:
+            timeout = max(timeout, self.settings.graph.start_timeout)
         if self._waiting_for is not None and now - self._waiting_since > timeout:
             self.fail(
                 EXIT_TIMEOUT, f"timed out after {timeout:g} s waiting for {self._waiting_for()}"
+                f"{self.rejects.summary()}"
             )
 
     # -- ending ---------------------------------------------------------------------------
@@ -206,10 +224,22 @@ def declare_settings(node: Node) -> Settings:
         if isinstance(value, array.array):
             value = value.tolist()
         values[spec.name] = value
+    overrides = getattr(node, "_parameter_overrides", {})  # -p and --params-file values
+    unknown = sorted(n for n in overrides if not node.has_parameter(n))
+    if unknown:  # as ROS nodes do, but say so: it may be a typo
+        node.get_logger().warning(
+            f"ignored parameters {', '.join(unknown)}: {node.get_name()} has no such parameter"
+        )
     try:
         return settings_from_values(values)
     except ParameterError as exc:
         raise NodeStartError(str(exc)) from None
+
+
+def rcl_reason(exc: Exception) -> str:
+    """rcl's error text on one line, without its source locations (', at file.c:123')."""
+    text = re.sub(r",? at [^\s,]+:\d+", "", str(exc).splitlines()[0] if str(exc) else repr(exc))
+    return text.removeprefix("failed to initialize rcl: ")
 
 
 def make_executor(settings: Settings | None):
@@ -248,7 +278,12 @@ def run_nodes(factories: Sequence[Callable[[], FormationNode]],
 
 def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
                args: Sequence[str] | None) -> int:
-    rclpy.init(args=args)
+    apply_ros_defaults()
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rcl refuses the command line, e.g. a malformed --params-file
+        print(f"error: {rcl_reason(exc)}", file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
     nodes: list[FormationNode] = []
     executor = None
     try:

@@ -1,7 +1,8 @@
 """ctc_controller_node: one robot's outer loop + computed torque + virtual-structure torque.
 
 Lockstep: once it holds odom, joint_states and reference stamped t_k, it publishes
-wheel_torque_cmd for t_k. Real time: it acts on every reference with the latest inputs.
+wheel_torque_cmd for t_k. Real time: it acts on every plant tick (its odom and joint_states) with
+the latest reference, brought forward to the tick's time (SlotReference.advanced).
 
 Leader-follower mode (``controller.mode: leader_follower``): a follower's controller also
 subscribes to the leader's odom (/robot1/odom) and, in lockstep, waits for it stamped t_k as a
@@ -23,7 +24,7 @@ from .. import protocol as proto
 from .. import wire
 from ..conversions import base_link
 from ..core.control import ControlOutput, LeaderFollowerController
-from .base import FormationNode, run_node
+from .base import EXIT_DIVERGED, FormationNode, finite, run_node
 
 _INPUTS = (proto.ODOM, proto.JOINT_STATES, proto.REFERENCE)
 
@@ -56,8 +57,10 @@ class CtcControllerNode(FormationNode):
                 Odometry, self.topics[proto.LEADER_ODOM], self.on_leader_odom, qos, raw=True
             )
         self.inputs: dict[int, dict[str, object]] = {}
-        # Real time: the latest value of each input and when it arrived (monotonic s).
+        # Real time: the latest value of each input and when it was measured (monotonic s).
         self.latest: dict[str, tuple[float, object]] = {}
+        self.stamps: dict[str, int] = {}  # real time: each input's latest stamp (ns)
+        self.acted: int | None = None  # real time: the plant stamp last acted on (ns)
         self.stopped = False
         if self.lockstep:
             self.waiting(self.describe_missing)
@@ -82,23 +85,37 @@ class CtcControllerNode(FormationNode):
         self.receive(proto.REFERENCE, data, lambda d: wire.decode_reference(d, self.joint))
 
     def receive(self, name: str, data: bytes, decode) -> None:
+        """Decode one input; a message that cannot be used is rejected (rate-limited warning):
+        lockstep waits on for a good one of t_k, real time keeps the last good one until it
+        is older than graph.input_timeout (then the watchdog commands zero torque)."""
+        topic = self.topics[name]
         try:
             stamp, value = decode(data)
         except ValueError as exc:
-            self.get_logger().error(f"ignored {name}: {exc}")
+            self.rejects.reject(topic, str(exc))
             return
         if not self.lockstep:
-            self.latest[name] = (time.monotonic(), value)
-            if name == proto.REFERENCE:
+            self.latest[name] = (self.measured_at(stamp), value)
+            self.stamps[name] = stamp
+            # Act once per plant tick, when its odom and joint_states (same stamp) are both
+            # in: the plant applies the command over the period that tick began, so acting
+            # on the measurement (not on the planner's timer) adds no delay.
+            if name in (proto.ODOM, proto.JOINT_STATES) and self.stamps.get(
+                proto.ODOM
+            ) == self.stamps.get(proto.JOINT_STATES) != self.acted:
+                self.acted = stamp
                 self.act_realtime(stamp)
             return
         # The leader may run one step ahead of this follower: its odom of t_(k+1) can come
         # before this follower's own inputs of t_k (the leader's plant needs only the planner's
         # references of t_k, not this controller's command). It is kept for the next step.
         early = name == proto.LEADER_ODOM and stamp == self.clock.stamp(self.k + 1)
-        if not early and not self.is_current(name, stamp):
+        if not early and not self.is_current(topic, stamp):
             return
         have = self.inputs.setdefault(stamp, {})
+        if name in have:  # the first message of a step counts, as in the plant
+            self.rejects.reject(topic, f"a second message stamped {stamp * 1e-9:.3f} s")
+            return
         have[name] = value
         if len(have) == len(self.input_names):
             del self.inputs[stamp]
@@ -117,6 +134,9 @@ class CtcControllerNode(FormationNode):
 
     def act(self, stamp: int, have: dict[str, object]) -> None:
         cmd = self.control(have)
+        if not finite(cmd.tau_r, cmd.tau_l):
+            self.fail(EXIT_DIVERGED, self.not_finite(stamp, cmd))
+            return
         _, out = proto.controller_message(stamp, cmd)
         self.pub.publish(out)
         if self.k >= self.steps:
@@ -126,6 +146,11 @@ class CtcControllerNode(FormationNode):
         self.k += 1
         self.waiting(self.describe_missing)
 
+    def not_finite(self, stamp: int, cmd: ControlOutput) -> str:
+        """The error line for a command that is not finite (it is never published)."""
+        return (f"the torque command of {self.robot} for t = {stamp * 1e-9:.3f} s is not finite "
+                f"([{cmd.tau_r}, {cmd.tau_l}]) from finite inputs: they, or the gains, are too "
+                "large; it was not published")
 
     # -- real time --------------------------------------------------------------------------
     def fresh_inputs(self) -> dict[str, object] | None:
@@ -134,18 +159,37 @@ class CtcControllerNode(FormationNode):
         stale = any(t < limit for t, _ in self.latest.values())
         if len(self.latest) < len(self.input_names) or stale:
             return None
-        return {name: value for name, (_, value) in self.latest.items()}
+        have = {name: value for name, (_, value) in self.latest.items()}
+        # The reference was computed at its own stamp, up to a period before the measurement:
+        # bring it to the measurement's time (both stamps are the ROS clock).
+        lag = (self.stamps[proto.ODOM] - self.stamps[proto.REFERENCE]) * 1e-9
+        if 0.0 < lag <= 2.0 * self.settings.scenario.control_period:
+            have[proto.REFERENCE] = have[proto.REFERENCE].advanced(lag)
+        return have
+
+    def measured_at(self, stamp: int) -> float:
+        """When (monotonic s) an input stamped ``stamp`` (ns, ROS clock) was measured: its
+        arrival, earlier by its age when it comes late (held up by a lost packet that DDS sent
+        again), so a late input is as stale as its stamp says. Across hosts this needs the
+        hosts' clocks synchronized (as every stamp-based check in ROS does)."""
+        age = (self.get_clock().now().nanoseconds - stamp) * 1e-9
+        return time.monotonic() - max(0.0, age)
 
     def act_realtime(self, stamp: int) -> None:
         have = self.fresh_inputs()
         if have is None:
-            self.safe_stop(stamp)
+            self.safe_stop(self.get_clock().now().nanoseconds)  # computed from no input: now
             return
         if self.stopped:
             self.get_logger().info("inputs are back: control resumes")
             self.stopped = False
             self.controller.reset()
-        self.pub.publish(proto.controller_message(stamp, self.control(have))[1])
+        cmd = self.control(have)
+        if not finite(cmd.tau_r, cmd.tau_l):
+            self.get_logger().error(self.not_finite(stamp, cmd), throttle_duration_sec=5.0)
+            self.safe_stop(stamp)
+            return
+        self.pub.publish(proto.controller_message(stamp, cmd)[1])
 
     def watchdog(self) -> None:
         """Real time: command zero torque while any input is older than graph.input_timeout."""

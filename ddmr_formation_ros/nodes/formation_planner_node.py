@@ -19,7 +19,7 @@ from visualization_msgs.msg import MarkerArray
 
 from .. import protocol as proto
 from .. import wire
-from .base import FormationNode, run_node
+from .base import EXIT_DIVERGED, FormationNode, finite, run_node
 
 
 class FormationPlannerNode(FormationNode):
@@ -68,17 +68,23 @@ class FormationPlannerNode(FormationNode):
         return f"{', '.join(missing)} stamped {self.clock.stamp(self.k) * 1e-9:.3f} s"
 
     def on_ground_truth(self, robot: str, data: bytes) -> None:
+        """A ground truth that cannot be used is rejected (rate-limited warning): lockstep
+        waits on for a good one of t_k, real time keeps the robot's last good position."""
+        topic = proto.robot_topic(robot, proto.GROUND_TRUTH)
         try:
             stamp, pose = wire.decode_odometry(data)
         except ValueError as exc:
-            self.get_logger().error(f"ignored /{robot}/{proto.GROUND_TRUTH}: {exc}")
+            self.rejects.reject(topic, str(exc))
             return
         if not self.lockstep:
             self.latest[robot] = (pose.x, pose.y)
             return
-        if not self.is_current(f"/{robot}/{proto.GROUND_TRUTH}", stamp):
+        if not self.is_current(topic, stamp):
             return
         have = self.truth.setdefault(stamp, {})
+        if robot in have:  # the first message of a step counts, as in the plant
+            self.rejects.reject(topic, f"a second message stamped {stamp * 1e-9:.3f} s")
+            return
         have[robot] = (pose.x, pose.y)
         if len(have) == len(self.robots):
             del self.truth[stamp]
@@ -103,6 +109,12 @@ class FormationPlannerNode(FormationNode):
     def publish_step(self, stamp: int, actual: list[tuple[float, float]],
                      dt: float | None = None) -> None:
         state, refs = self.structure.step(actual, dt)
+        if not all(finite(r.x, r.y, r.theta, r.vx, r.vy, r.omega, r.ax, r.ay, r.alpha)
+                   for r in refs):
+            t = stamp * 1e-9
+            self.fail(EXIT_DIVERGED, f"the references for t = {t:.3f} s are not finite (robot "
+                                     f"positions {actual}): nothing was published")
+            return
         for topic, msg in proto.planner_messages(
             stamp, self.robots, state, refs, actual, self.clock.markers_due(self.k)
         ):

@@ -35,6 +35,7 @@ class PlantNode(FormationNode):
             proto.JOINT_STATES: self.create_publisher(JointState, proto.JOINT_STATES, qos),
         }
         self.create_subscription(JointState, proto.TORQUE_CMD, self.on_command, qos, raw=True)
+        self.command_topic = self.topic(proto.TORQUE_CMD)
         self.gate_on(self.pubs[proto.GROUND_TRUTH], consumers=1)  # the planner
         odom_consumers = proto.odom_consumers(  # the controller (and SBC followers' ones)
             self.settings.controller_mode, self.settings.robots, self.robot
@@ -63,16 +64,18 @@ class PlantNode(FormationNode):
 
     # -- lockstep ---------------------------------------------------------------------------
     def on_command(self, data: bytes) -> None:
+        """A command that cannot be used (see wire.decode_torque_command) is rejected: lockstep
+        waits on for a good one of t_k; real time holds the last good one, then zero torque."""
         try:
             stamp, tau = wire.decode_torque_command(data)
         except ValueError as exc:
-            self.get_logger().error(f"ignored {proto.TORQUE_CMD}: {exc}")
+            self.rejects.reject(self.command_topic, str(exc))
             return
         if not self.lockstep:
             self.latest_command = tau
             self.command_time = time.monotonic()
             return
-        if not self.is_current(proto.TORQUE_CMD, stamp):
+        if not self.is_current(self.command_topic, stamp):
             return
         if self.k >= self.steps:
             self.waiting(None)

@@ -1,4 +1,6 @@
-"""The full ROS graph through the launcher: same numbers as simulate, determinism, clean-up.
+"""The full ROS graph through the launcher: same numbers as simulate, clean-up.
+
+Repeated runs and graphs on parallel domain ids: test_determinism.py.
 
 Real rclpy, real DDS (this session's ROS_DOMAIN_ID, localhost only), real bags.
 """
@@ -63,20 +65,6 @@ def test_launch_records_what_simulate_writes(tmp_path, scenario, composed):
     assert not wait_gone(str(cfg))
 
 
-def test_two_lockstep_runs_record_identical_payloads(tmp_path):
-    cfg = unique_config(tmp_path, "circle_disturbed")
-    try:
-        for name in ("one", "two"):
-            r = run_cli("launch", "--config", str(cfg), "--duration", DURATION, "--quiet",
-                        "--bag", str(tmp_path / name))
-            assert r.returncode == 0, r.stderr
-        a, b = payloads(tmp_path / "one"), payloads(tmp_path / "two")
-        assert len(a) > 1000
-        assert a == b
-    finally:
-        kill_all(str(cfg))
-
-
 def _start_launch(cfg, bag, *extra):
     return subprocess.Popen(
         [*CLI, "launch", "--config", str(cfg), "--duration", "60", "--bag", str(bag), *extra],
@@ -101,7 +89,7 @@ def test_killed_node_is_reported_and_everything_stops(tmp_path):
     bag = tmp_path / "run"
     proc = _start_launch(cfg, bag, "--quiet")
     try:
-        _wait_for_steps(tmp_path / "run_logs")
+        _wait_for_steps(tmp_path / "run" / "logs")
         victims = [p for p, cmd in processes_with(str(cfg))
                    if "plant_node" in cmd and "__ns:=/robot2" in cmd]
         assert len(victims) == 1
@@ -125,7 +113,7 @@ def test_ctrl_c_stops_the_graph_and_keeps_the_bag(tmp_path, composed):
     bag = tmp_path / "run"
     proc = _start_launch(cfg, bag, "--quiet", *(["--composed"] if composed else []))
     try:
-        log = tmp_path / "run_logs" / (
+        log = tmp_path / "run" / "logs" / (
             "formation_container.log" if composed else "formation_planner_node.log"
         )
         deadline = time.monotonic() + 60

@@ -72,7 +72,7 @@ def test_sigkilled_recorder_bag_is_recovered_by_reindex(tmp_path: Path) -> None:
         stdin=subprocess.DEVNULL,
     )
     try:
-        log = tmp_path / "run_logs" / "formation_planner_node.log"
+        log = tmp_path / "run" / "logs" / "formation_planner_node.log"
         deadline = time.monotonic() + 120
         while _sim_time(log) < 10.0:
             assert proc.poll() is None, proc.communicate()

@@ -1,0 +1,38 @@
+"""``ddmr-formation bench --realtime-capacity`` at a tiny size produces its report.
+
+Only the report is checked (rows, columns, the verdict lines, nothing left running): timings on
+a shared 2-core machine say nothing, so no speed is asserted. The measurement itself is run by
+hand (README, Performance).
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from support import processes_with, run_cli, wait_gone
+
+pytestmark = pytest.mark.slow
+NUMBER = r"(?:[0-9.]+|nan)"
+
+
+def test_capacity_bench_reports_both_variants():
+    r = run_cli("bench", "--realtime-capacity", "--robots", "2", "--duration", "3",
+                "--composed", timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert "real-time capacity: scenario circle" in out and "composed" in out
+    for rec in ("no", "yes"):
+        row = re.search(rf"^\s+2\s+{rec}\s+(.*)$", out, re.MULTILINE)
+        assert row, out
+        cells = row.group(1)
+        # numbers (intervals, latency, missed %, CPU) and a verdict, or the reason it failed
+        ok = re.fullmatch(rf"(?:{NUMBER}/{NUMBER}/{NUMBER}\s+){{2}}{NUMBER}/{NUMBER}\s+"
+                          rf"{NUMBER}\s+\d+\s+(?:-|{NUMBER}/{NUMBER}/{NUMBER})\s+{NUMBER}\s+"
+                          rf"{NUMBER}\s+(?:yes|NO)", cells.strip())
+        assert ok or "failed" in cells or "probe" in cells, cells
+    assert re.search(r"^  N=2 +rec no .*probe", out, re.MULTILINE) or "failed" in out
+    for variant in ("without", "with"):
+        assert re.search(rf"^largest N that holds the 10 ms period {variant} the recorder: "
+                         r"(?:2|none of \[2\])", out, re.MULTILINE), out
+    assert not wait_gone("ddmr-capacity-", timeout=10.0), processes_with("ddmr-capacity-")
