@@ -380,7 +380,7 @@ def run_once(scenario: str, n: int, duration: float, recorder: bool, composed: b
         probe = late.close()
         sampler.close()
     if outcome.code != 0:
-        result.error = f"graph run failed: {outcome.reason}"
+        result.error = f"graph run: {outcome.reason}"
         return result
     if probe is None:
         result.error = "the run ended before the probe started"
@@ -406,7 +406,7 @@ def run_once(scenario: str, n: int, duration: float, recorder: bool, composed: b
 def limit(result: RunResult) -> str:
     """What ran out first, from the CPU figures: the machine's cores, or one process's core."""
     busiest = max(((max(v), role) for role, v in result.cpu_roles.items()), default=(0.0, ""))
-    if result.machine_busy >= 0.9:
+    if result.machine_busy >= 0.85:
         return f"the machine's cores ({100 * result.machine_busy:.0f} % busy, all processes)"
     if busiest[0] >= 0.9:
         return f"one {busiest[1]} process ({100 * busiest[0]:.0f} % of a core)"
@@ -434,7 +434,7 @@ def format_report(results: Sequence[RunResult], period_ms: float, duration: floa
     for r in results:
         rec = "yes" if r.recorder else "no"
         if r.error:
-            lines.append(f"{r.robots:>3} {rec:>3} {r.error}")
+            lines.append(f"{r.robots:>3} {rec:>3} failed: {r.error}")
             continue
         plant = _fmt3(r.plant_ms) if r.plant_ms is not None else "-"
         lat = f"{r.latency_ms[0]:.1f}/{r.latency_ms[1]:.1f}"

@@ -168,6 +168,26 @@ RECORDER_DEPTH = 10000
 absorb the bursts it takes while it writes (same depth as the publishers keep)."""
 
 
+REALTIME_INPUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""What a node subscribes its inputs with in real time: best effort, keep last 1.
+
+Real time acts on the latest value: a lost sample is not worth waiting for. A reliable reader
+would hold every later sample back until the lost one is sent again (measured with 5 % packet
+loss: inputs 0.4–0.8 s late at the median, robots 0.6 m off their slots); a best-effort reader
+of the same reliable publisher gets the next sample as soon as it arrives. The publishers stay
+reliable, so the recorder (a reliable reader) still records every message."""
+
+
 def offered_qos(topic: str) -> QoSProfile:
     """The QoS the graph's publisher of ``topic`` offers."""
     return LOCKSTEP_QOS
+
+
+def input_qos(realtime: bool) -> QoSProfile:
+    """The QoS a node of the graph subscribes its inputs with (lockstep: as offered)."""
+    return REALTIME_INPUT_QOS if realtime else LOCKSTEP_QOS

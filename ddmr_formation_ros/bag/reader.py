@@ -412,6 +412,9 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
     * in a real-time bag the stamps differ; each ground truth is then paired with the latest
       reference before it, moved forward to the ground truth's stamp with the reference's own
       velocity (first order), so the error is not inflated by the time between the two.
+      Ground truths before the first reference or more than one reference interval after
+      the last are left out: the run is the planner's (in real time the plants tick before
+      it starts and until they are stopped after it ended).
 
     Reads only these topics, through the MCAP indexes, decoding whole topics at once
     (:mod:`.run_decode`); a file without usable indexes is read record by record instead, with
@@ -471,7 +474,7 @@ def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
             dt = np.zeros(stamps.size)
         else:
             i = np.searchsorted(ref_stamps, act_stamps, side="right") - 1
-            keep = i >= 0
+            keep = (i >= 0) & (act_stamps <= ref_stamps[-1] + _ref_interval(ref_stamps))
             stamps, ref_rows = act_stamps[keep], i[keep]
             dt = (stamps - ref_stamps[ref_rows]).astype(np.float64) * 1e-9
         r = ref[ref_rows]
@@ -599,15 +602,21 @@ def _slot_pose(ref: SlotReference | None, ref_stamp: int, at: int) -> tuple[floa
     return (ref.x + ref.vx * dt, ref.y + ref.vy * dt, ref.theta + ref.omega * dt)
 
 
+def _ref_interval(ref_stamps: NDArray[np.int64]) -> int:
+    """The median interval between references (ns; 0 for fewer than two)."""
+    return int(np.median(np.diff(ref_stamps))) if len(ref_stamps) > 1 else 0
+
+
 def _as_of(
     actual: dict[int, tuple[float, float, float]], desired: dict[int, SlotReference | None]
 ) -> tuple[list[int], list[tuple[float, float, float]]]:
     """Pair each ground-truth stamp with the latest reference at or before it."""
     ref_stamps = sorted(desired)
     stamps, des = [], []
+    end = ref_stamps[-1] + _ref_interval(np.array(ref_stamps)) if ref_stamps else 0
     for s in sorted(actual):
         i = bisect.bisect_right(ref_stamps, s) - 1
-        if i < 0:
+        if i < 0 or s > end:
             continue
         stamps.append(s)
         des.append(_slot_pose(desired[ref_stamps[i]], ref_stamps[i], s))

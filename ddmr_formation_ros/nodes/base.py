@@ -167,10 +167,11 @@ class FormationNode(Node):
                     f"timed out after {self.settings.graph.start_timeout:g} s waiting for {what}",
                 )
             return
-        # Step 0's inputs come once every peer has started (own gate open is not theirs):
-        # that first wait is a start, bounded by graph.start_timeout as well.
+        # A peer still starting (its gate not open yet) holds every node at step 0 or 1 (the
+        # planner couples all robots each step): those waits are the start, bounded by
+        # graph.start_timeout as well.
         timeout = self.settings.scenario.step_timeout
-        if self.k == 0:
+        if self.k <= 1:
             timeout = max(timeout, self.settings.graph.start_timeout)
         if self._waiting_for is not None and now - self._waiting_since > timeout:
             self.fail(
@@ -194,10 +195,13 @@ class FormationNode(Node):
 
         The lockstep already proves that the peers got every step; this covers the recorder,
         which may lag behind. FastDDS acknowledges within its heartbeat period (about a second).
+        One deadline for all publishers (30 s with a recorder), not one each: a recorder that
+        stopped acknowledging must not hold the planner's 7 publishers for 210 s.
         """
-        timeout = rclpy.duration.Duration(seconds=30.0 if self.settings.graph.record else 0.2)
+        deadline = time.monotonic() + (30.0 if self.settings.graph.record else 0.2)
         for p in self._flush:
-            if not p.wait_for_all_acked(timeout):
+            left = rclpy.duration.Duration(seconds=max(0.0, deadline - time.monotonic()))
+            if not p.wait_for_all_acked(left):
                 self.get_logger().warning(f"{p.topic_name}: not every message was acknowledged")
 
     def fail(self, code: int, message: str) -> None:

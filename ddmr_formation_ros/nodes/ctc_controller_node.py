@@ -39,13 +39,14 @@ class CtcControllerNode(FormationNode):
         self.controller = self.settings.controller(self.robot)
         s = self.settings.scenario
         qos = proto.offered_qos("")
+        inputs = proto.input_qos(not self.lockstep)
         self.pub = self.create_publisher(JointState, proto.TORQUE_CMD, qos)
         self.gate_on(self.pub, consumers=1)  # the plant
         self.joint = base_link(self.robot)
-        self.create_subscription(Odometry, proto.ODOM, self.on_odom, qos, raw=True)
-        self.create_subscription(JointState, proto.JOINT_STATES, self.on_joints, qos, raw=True)
+        self.create_subscription(Odometry, proto.ODOM, self.on_odom, inputs, raw=True)
+        self.create_subscription(JointState, proto.JOINT_STATES, self.on_joints, inputs, raw=True)
         self.create_subscription(
-            MultiDOFJointTrajectory, proto.REFERENCE, self.on_reference, qos, raw=True
+            MultiDOFJointTrajectory, proto.REFERENCE, self.on_reference, inputs, raw=True
         )
         self.input_names: tuple[str, ...] = _INPUTS
         self.topics = {n: f"{self.get_namespace()}/{n}" for n in _INPUTS}
@@ -54,7 +55,7 @@ class CtcControllerNode(FormationNode):
             self.input_names = (*_INPUTS, proto.LEADER_ODOM)
             self.topics[proto.LEADER_ODOM] = proto.robot_topic(leader, proto.ODOM)
             self.create_subscription(
-                Odometry, self.topics[proto.LEADER_ODOM], self.on_leader_odom, qos, raw=True
+                Odometry, self.topics[proto.LEADER_ODOM], self.on_leader_odom, inputs, raw=True
             )
         self.inputs: dict[int, dict[str, object]] = {}
         # Real time: the latest value of each input and when it was measured (monotonic s).
@@ -176,6 +177,8 @@ class CtcControllerNode(FormationNode):
         return time.monotonic() - max(0.0, age)
 
     def act_realtime(self, stamp: int) -> None:
+        if not self.context.ok():  # being stopped: rclpy's SIGINT handler shut it down
+            return
         have = self.fresh_inputs()
         if have is None:
             self.safe_stop(self.get_clock().now().nanoseconds)  # computed from no input: now
@@ -193,6 +196,8 @@ class CtcControllerNode(FormationNode):
 
     def watchdog(self) -> None:
         """Real time: command zero torque while any input is older than graph.input_timeout."""
+        if not self.context.ok():  # being stopped: rclpy's SIGINT handler shut it down
+            return
         if self.latest and self.fresh_inputs() is None:
             self.safe_stop(self.get_clock().now().nanoseconds)
 

@@ -33,6 +33,7 @@ class FormationPlannerNode(FormationNode):
         self.robots = s.robots
         self.structure = s.virtual_structure()
         qos = proto.offered_qos("")
+        inputs = proto.input_qos(not self.lockstep)
         self.ref_pubs = {
             r: self.create_publisher(
                 MultiDOFJointTrajectory, proto.robot_topic(r, proto.REFERENCE), qos
@@ -52,15 +53,25 @@ class FormationPlannerNode(FormationNode):
         for r in self.robots:
             self.create_subscription(
                 Odometry, proto.robot_topic(r, proto.GROUND_TRUTH),
-                lambda data, r=r: self.on_ground_truth(r, data), qos, raw=True,
+                lambda data, r=r: self.on_ground_truth(r, data), inputs, raw=True,
             )
         self.latest: dict[str, tuple[float, float]] = {}
         self.t0: float | None = None
         self.last_tick = 0.0
+        self.warm_up()
         if self.lockstep:
             self.waiting(self.describe_missing)
         else:
             self.create_timer(s.scenario.control_period, self.realtime_tick)
+
+    def warm_up(self) -> None:
+        """Build one step's messages before the run: the first marker serialization builds
+        rosbags' type store (about 0.2 s), which would otherwise stall the first real-time
+        ticks while the plants already run."""
+        structure = self.settings.virtual_structure()
+        slots = [(r.x, r.y) for r in structure.initial_slots()]
+        state, refs = structure.step(slots)
+        proto.planner_messages(0, self.robots, state, refs, slots, True)
 
     def describe_missing(self) -> str:
         have = self.truth.get(self.clock.stamp(self.k), {})
@@ -97,6 +108,8 @@ class FormationPlannerNode(FormationNode):
         The structure's clock starts when every robot has reported once; references are
         stamped with the ROS clock (system time).
         """
+        if not self.context.ok():  # being stopped: rclpy's SIGINT handler shut it down
+            return
         now = time.monotonic()
         if self.t0 is None:
             if len(self.latest) < len(self.robots) or not self.gate_open():

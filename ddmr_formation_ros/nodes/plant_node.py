@@ -29,12 +29,13 @@ class PlantNode(FormationNode):
         self.unit = self.settings.robot_unit(self.robot)
         self.period = self.settings.scenario.control_period
         qos = proto.offered_qos("")
+        inputs = proto.input_qos(not self.lockstep)
         self.pubs = {
             proto.GROUND_TRUTH: self.create_publisher(Odometry, proto.GROUND_TRUTH, qos),
             proto.ODOM: self.create_publisher(Odometry, proto.ODOM, qos),
             proto.JOINT_STATES: self.create_publisher(JointState, proto.JOINT_STATES, qos),
         }
-        self.create_subscription(JointState, proto.TORQUE_CMD, self.on_command, qos, raw=True)
+        self.create_subscription(JointState, proto.TORQUE_CMD, self.on_command, inputs, raw=True)
         self.command_topic = self.topic(proto.TORQUE_CMD)
         self.gate_on(self.pubs[proto.GROUND_TRUTH], consumers=1)  # the planner
         odom_consumers = proto.odom_consumers(  # the controller (and SBC followers' ones)
@@ -49,7 +50,9 @@ class PlantNode(FormationNode):
         if self.lockstep:
             self.when_open(self.publish_state)
         else:
-            self.create_timer(self.period, self.realtime_tick)
+            # Real time starts ticking once the planner, the controller and the recorder are
+            # matched, so the bag holds the run from its first tick.
+            self.when_open(lambda: self.create_timer(self.period, self.realtime_tick))
 
     def publish_state(self) -> None:
         stamp = self.clock.stamp(self.k)
@@ -107,6 +110,8 @@ class PlantNode(FormationNode):
         even when a tick comes late; stamps are the ROS clock (system time). The plant runs
         until it is stopped (SIGINT), as a real-time ROS node does.
         """
+        if not self.context.ok():  # being stopped: rclpy's SIGINT handler shut it down
+            return
         now = time.monotonic()
         if self.last_tick is not None:
             # Like a motor driver's watchdog, a command is held for graph.input_timeout at

@@ -194,5 +194,5 @@ def test_saturated_torque_and_no_windup() -> None:
 
 
 def test_motor_limit_must_be_nonnegative() -> None:
-    with pytest.raises(ParameterError, match="robot.max_wheel_torque"):
+    with pytest.raises(ParameterError, match=r"robot\.max_wheel_torque"):
         CtcController(P, ControllerGains(), D, max_torque=-1.0)

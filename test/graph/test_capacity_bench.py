@@ -30,8 +30,10 @@ def test_capacity_bench_reports_both_variants():
         ok = re.fullmatch(rf"(?:{NUMBER}/{NUMBER}/{NUMBER}\s+){{2}}{NUMBER}/{NUMBER}\s+"
                           rf"{NUMBER}\s+\d+\s+(?:-|{NUMBER}/{NUMBER}/{NUMBER})\s+{NUMBER}\s+"
                           rf"{NUMBER}\s+(?:yes|NO)", cells.strip())
-        assert ok or "failed" in cells or "probe" in cells, cells
-    assert re.search(r"^  N=2 +rec no .*probe", out, re.MULTILINE) or "failed" in out
+        assert ok or cells.strip().startswith("failed: "), cells
+        # the CPU line of each run that was measured
+        assert ok is None or re.search(rf"^  N=2 +rec {rec:<3} .*probe \d+.*limit: ", out,
+                                       re.MULTILINE), out
     for variant in ("without", "with"):
         assert re.search(rf"^largest N that holds the 10 ms period {variant} the recorder: "
                          r"(?:2|none of \[2\])", out, re.MULTILINE), out

@@ -1,10 +1,12 @@
-"""Faults injected into a running graph: SIGKILL, SIGSTOP, random start order, a late node.
+"""Faults injected into a running graph: SIGKILL, SIGSTOP, random start order, a late node,
+lost packets.
 
-Real rclpy, real DDS (this session's ROS_DOMAIN_ID, localhost only), real bags read back.
-Each test starts the graph on a config file unique to it, finds the node it hurts by that
-path (and the node's module and namespace) in the command line, and checks at the end that no
-process carrying the path is left. What each fault does is documented in the README, "Faults".
-(The recorder's SIGKILL is test_recorder_crash.py; a Ctrl-C is test_launch.py.)
+Real rclpy, real DDS (this session's ROS_DOMAIN_ID, localhost only; the packet-loss test in
+a network namespace of its own), real bags read back. Each test starts the graph on a config
+file unique to it, finds the node it hurts by that path (and the node's module and namespace)
+in the command line, and checks at the end that no process carrying the path is left. What
+each fault does is documented in the README, "Faults". (The recorder's SIGKILL is
+test_recorder_crash.py; a Ctrl-C is test_launch.py.)
 """
 
 from __future__ import annotations
@@ -245,7 +247,7 @@ def test_real_time_controller_without_reference_stops_its_robot(tmp_path: Path) 
     controller commands zero torque and the robots (with friction) come to rest; after SIGCONT
     control resumes and the run ends normally."""
     bag = tmp_path / "run"
-    with _launch(tmp_path, "circle_disturbed", "--realtime", "--duration", "6",
+    with _launch(tmp_path, "circle_disturbed", "--realtime", "--duration", "9",
                  "-p", f"graph.input_timeout:={INPUT_TIMEOUT}") as (proc, cfg):
         logs = tmp_path / "run" / LOGS
         _wait_started(proc, logs / "formation_planner_node.log")
@@ -259,6 +261,8 @@ def test_real_time_controller_without_reference_stops_its_robot(tmp_path: Path) 
         finally:
             os.kill(planner, signal.SIGCONT)
         continued_at = time.time()
+        ran = _sim_time(logs / "formation_planner_node.log")
+        assert ran < 8.0, f"the pause came too late to see control resume (t = {ran} s)"
         err = _finish(proc)
         assert proc.returncode == 0, err
     for robot in ("robot1", "robot2", "robot3"):
@@ -305,7 +309,7 @@ def test_sigstopped_plant_in_lockstep(tmp_path: Path) -> None:
         # The first node to time out is reported (which one is a race: every node of the
         # graph waits from about the same step on), then the stopped one, the cause.
         assert re.search(r"launch: node /\S+ exited with status 3: .*timed out after 2 s "
-                         r"waiting for /robot\d/\S+ stamped [0-9.]+ s", err), err
+                         r"waiting for /robot\d/[^\n]* stamped [0-9.]+ s", err), err
         assert "launch: node /robot2/plant_node is stopped (SIGSTOP)" in err, err
         logs = tmp_path / "run" / LOGS
         # (Stopped between two of its messages, the plant may have sent odom, not joint_states.)
