@@ -569,17 +569,23 @@ def test_lost_and_late_messages_in_real_time(lossy_run: _LossyRun) -> None:
           f"{np.sum(late[lossy] > 0.02)}/{lossy.sum()} (p50 "
           f"{np.median(late[lossy]) * 1e3:.0f} ms, p99 {np.percentile(late[lossy], 99) * 1e3:.0f}"
           f" ms, max {late[lossy].max() * 1e3:.0f} ms)")
-    # Through the outage every controller commands zero torque (the commands reach the
-    # recorder when the network is back).
+    # Through the outage every controller commands zero torque. The commands reach the
+    # recorder only when the network is back, by DDS resending them over a still lossy link
+    # before the run ends: a robot whose backlog did not make it in time has none recorded
+    # (seen once in ten runs), so two robots of three with a full record are asked for. The
+    # window ends 0.1 s before the link came back (the restore command takes some ms).
+    recorded = 0
     for robot in ("robot1", "robot2", "robot3"):
         cmd_t, effort, _ = _robot_series(run.bag, robot)
-        cut = (cmd_t > run.cut_at + INPUT_TIMEOUT + 0.1) & (cmd_t < run.back_at)
-        assert cut.sum() > 30 and np.all(effort[cut] == 0.0), (robot, cut.sum())
+        cut = (cmd_t > run.cut_at + INPUT_TIMEOUT + 0.1) & (cmd_t < run.back_at - 0.1)
+        nonzero = cmd_t[cut][np.any(effort[cut] != 0.0, axis=1)]
+        print(robot, "commands recorded in the outage:", cut.sum(), "non-zero at (s after the "
+              "cut):", np.round(nonzero - run.cut_at, 3))
+        assert nonzero.size == 0, (robot, nonzero - run.cut_at)
+        recorded += cut.sum() > 30
+    assert recorded >= 2, recorded
 
 
-@pytest.mark.xfail(strict=True, reason="real time uses the lockstep QoS (reliable, keep last "
-                   "10000): a lost packet holds up every later sample of its topic until Fast DDS "
-                   "sends it again, so 5 % loss makes every input stale (README, Faults)")
 def test_robots_stay_near_their_slots_despite_loss(lossy_run: _LossyRun) -> None:
     """While the planner runs, outage included, every robot stays within 0.5 m of its slot."""
     refs, _ = _latencies(lossy_run.bag, "/robot1/reference")
