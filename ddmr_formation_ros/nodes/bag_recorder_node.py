@@ -48,7 +48,7 @@ _STAMP_OFFSET = {
     "visualization_msgs/msg/MarkerArray": 8,
 }
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
-_DRAIN_MAX = 2.0
+_DRAIN_MAX = 5.0
 """After a stop request, the longest the recorder goes on taking delivered messages (s)."""
 
 
@@ -238,7 +238,8 @@ def _main(args: list[str] | None) -> None:
                 executor.spin_once(timeout_sec=0.0)
                 next_discovery = now + 0.1
         # Take what DDS has already delivered: stop once nothing came for 0.3 s, or after
-        # 2 s at most (publishers on other hosts may go on: real time across hosts).
+        # 5 s at most (publishers on other hosts may go on: real time across hosts; a
+        # recorder that fell behind under load needs the time to catch up).
         node.last_receipt = stopping = time.monotonic()
         while (time.monotonic() - node.last_receipt < 0.3
                and time.monotonic() - stopping < _DRAIN_MAX):

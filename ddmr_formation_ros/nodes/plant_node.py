@@ -50,9 +50,14 @@ class PlantNode(FormationNode):
         if self.lockstep:
             self.when_open(self.publish_state)
         else:
-            # Real time starts ticking once the planner, the controller and the recorder are
-            # matched, so the bag holds the run from its first tick.
-            self.when_open(lambda: self.create_timer(self.period, self.realtime_tick))
+            # With a recorder taking part (graph.record, as launch sets it) real time starts
+            # ticking once the planner, the controller and the recorder are matched, so the
+            # bag holds the run from its first tick; a plant run alone starts at once.
+            start = lambda: self.create_timer(self.period, self.realtime_tick)  # noqa: E731
+            if self.settings.graph.record:
+                self.when_open(start)
+            else:
+                start()
 
     def publish_state(self) -> None:
         stamp = self.clock.stamp(self.k)

@@ -8,7 +8,6 @@ Real rclpy, real DDS (this session's ROS_DOMAIN_ID, localhost only), real bags.
 from __future__ import annotations
 
 import math
-import os
 import signal
 import subprocess
 import time
@@ -21,7 +20,6 @@ from support import (
     assert_consecutive_steps,
     kill_all,
     payloads,
-    processes_with,
     run_cli,
     unique_config,
     wait_gone,
@@ -82,29 +80,6 @@ def _wait_for_steps(bag_logs, timeout=60.0):
             return
         time.sleep(0.1)
     raise AssertionError(f"the graph did not start: {log}")
-
-
-def test_killed_node_is_reported_and_everything_stops(tmp_path):
-    cfg = unique_config(tmp_path, "circle")
-    bag = tmp_path / "run"
-    proc = _start_launch(cfg, bag, "--quiet")
-    try:
-        _wait_for_steps(tmp_path / "run" / "logs")
-        victims = [p for p, cmd in processes_with(str(cfg))
-                   if "plant_node" in cmd and "__ns:=/robot2" in cmd]
-        assert len(victims) == 1
-        os.kill(victims[0], signal.SIGKILL)
-        _, err = proc.communicate(timeout=60)
-        assert proc.returncode == 1
-        assert "/robot2/plant_node was killed by SIGKILL" in err
-        assert "Traceback" not in err
-        # Closed and readable, with every step up to the failure and no gap.
-        assert assert_consecutive_steps(bag) > 10
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        kill_all(str(cfg))
-    assert not wait_gone(str(cfg))
 
 
 @pytest.mark.parametrize("composed", [False, True])

@@ -98,7 +98,7 @@ def test_sigkilled_recorder_bag_is_recovered_by_reindex(tmp_path: Path) -> None:
 
     # What the killed recorder left: one MCAP file without footer and no metadata.yaml.
     data = bag / "run_0.mcap"
-    assert sorted(p.name for p in bag.iterdir()) == ["run_0.mcap"]
+    assert sorted(p.name for p in bag.iterdir()) == ["logs", "run_0.mcap"]
     raw = data.read_bytes()
     assert raw.startswith(b"\x89MCAP0\r\n") and not raw.endswith(b"\x89MCAP0\r\n")
     with pytest.raises(BagError, match="reindex"):
