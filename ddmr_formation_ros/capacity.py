@@ -417,8 +417,25 @@ def _fmt3(v: tuple[float, float, float]) -> str:
     return "/".join(f"{x:.1f}" for x in v)
 
 
+def timer_floor(period: float, seconds: float = 5.0) -> tuple[float, float, float]:
+    """The machine's own wake-up jitter: intervals (ms; median, p99, max) of a bare Python
+    loop sleeping to a ``period`` (s) grid for ``seconds`` s, no ROS. No graph can hold its
+    period more tightly than this."""
+    intervals = []
+    last = next_tick = time.monotonic()
+    for _ in range(max(2, round(seconds / period))):
+        next_tick += period
+        time.sleep(max(0.0, next_tick - time.monotonic()))
+        now = time.monotonic()
+        intervals.append(now - last)
+        last = now
+    ms = np.array(intervals) * 1e3
+    return float(np.median(ms)), float(np.percentile(ms, 99)), float(ms.max())
+
+
 def format_report(results: Sequence[RunResult], period_ms: float, duration: float,
-                  composed: bool, scenario: str) -> str:
+                  composed: bool, scenario: str,
+                  floor: tuple[float, float, float] | None = None) -> str:
     """The report: one row per run, CPU per role, then the largest N that holds."""
     layout = "composed" if composed else "one process per node"
     lines = [
@@ -426,6 +443,11 @@ def format_report(results: Sequence[RunResult], period_ms: float, duration: floa
         f"{period_ms:g} ms, {duration:g} s per run, {layout}, {os.cpu_count()} cores",
         f"holds = p99 of planner and command intervals < {P99_LIMIT:g} D and missed < "
         f"{100 * MISSED_LIMIT:g} % of robot-periods",
+    ]
+    if floor is not None:
+        lines.append(f"machine floor: a bare Python loop sleeping to the {period_ms:g} ms grid "
+                     f"(no ROS), intervals med/p99/max {_fmt3(floor)} ms")
+    lines += [
         "",
         f"{'N':>3} {'rec':>3} {'planner ms med/p99/max':>23} {'command ms med/p99/max':>23} "
         f"{'latency ms':>11} {'missed %':>8} {'zero cmd':>8} {'plant ms med/p99/max':>21} "
@@ -486,6 +508,8 @@ def run_capacity(args: argparse.Namespace) -> int:
     apply_ros_defaults()
     results: list[RunResult] = []
     period_ms = load_settings(args.scenario, None, {})[0].scenario.control_period * 1e3
+    print("machine floor: 5 s of a bare sleep loop ...", flush=True)
+    floor = timer_floor(period_ms * 1e-3)
     with ros_environment() as env, tempfile.TemporaryDirectory(prefix="ddmr-capacity-") as tmpd:
         os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]  # the probe joins the graph's domain
         rclpy.init()
@@ -499,5 +523,6 @@ def run_capacity(args: argparse.Namespace) -> int:
         finally:
             rclpy.shutdown()
     print()
-    print(format_report(results, period_ms, args.duration, args.composed, args.scenario))
+    print(format_report(results, period_ms, args.duration, args.composed, args.scenario,
+                        floor))
     return 0
