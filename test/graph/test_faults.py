@@ -216,7 +216,9 @@ def test_sigkill_in_real_time(tmp_path: Path, executable: str, namespace: str,
     got = _stamps(bag, [topic, other])
     last, others_last = got[topic][-1], got[other][-1]
     assert killed_at - 0.5 < last <= killed_at, (killed_at, last)
-    assert others_last > killed_at, (killed_at, others_last)
+    # The others ran on until stopped: their last command is stamped with their plant's last
+    # tick, which may lie up to a period (plus latency) before the moment of the kill.
+    assert others_last > killed_at - 0.05, (killed_at, last, others_last)
     print(f"{namespace}/{executable}: {len(got[topic])} messages on {topic}, the last "
           f"{killed_at - last:.3f} s before the kill; the others ran on "
           f"{others_last - killed_at:.3f} s until stopped")
@@ -312,12 +314,18 @@ def test_sigstopped_plant_in_lockstep(tmp_path: Path) -> None:
                          r"waiting for /robot\d/[^\n]* stamped [0-9.]+ s", err), err
         assert "launch: node /robot2/plant_node is stopped (SIGSTOP)" in err, err
         logs = tmp_path / "run" / LOGS
+        # The two nodes that wait for robot2's plant time out at about the same moment; the
+        # launcher stops the graph on the first, so the other may be stopped before it says
+        # so. At least one names robot2's missing input.
         # (Stopped between two of its messages, the plant may have sent odom, not joint_states.)
         controller = (logs / "robot2.ctc_controller_node.log").read_text()
-        assert re.search(r"timed out after 2 s waiting for (/robot2/odom, )?/robot2/joint_states"
-                         r"(, /robot2/reference)? stamped [0-9.]+ s", controller), controller
-        assert re.search(r"timed out after 2 s waiting for [^\n]*/robot2/ground_truth stamped",
-                         log.read_text())
+        said = [
+            re.search(r"timed out after 2 s waiting for (/robot2/odom, )?/robot2/joint_states"
+                      r"(, /robot2/reference)? stamped [0-9.]+ s", controller),
+            re.search(r"timed out after 2 s waiting for [^\n]*/robot2/ground_truth stamped",
+                      log.read_text()),
+        ]
+        assert any(said), (controller, log.read_text())
     steps = assert_consecutive_steps(bag)
     print(f"stopped /robot2/plant_node: the launcher ended {took:.1f} s later; "
           f"bag holds steps 0..{steps - 1}")
