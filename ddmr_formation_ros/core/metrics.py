@@ -21,8 +21,9 @@ SETTLED_AFTER = 5.0
 
 A fixed time, the same for every run and robot, rather than the data-dependent settling time
 (which is 0 whenever |e| never leaves the 1 cm band, so it would not drop the start-from-rest
-transient at all). With the default gains every closed-loop mode has decayed by then: the
-loop's slowest pole decays at about 22 rad/s and the heading's zero dynamics at v / l >= 2.3
+transient at all). With either gain set every closed-loop mode has decayed by then: the
+loop's slowest pole decays at about 27 rad/s (lockstep gains; 22 rad/s with the real-time
+ones) and the heading's zero dynamics at v / l >= 2.3
 1/s (the circle's slowest slot, 0.117 m/s, with l = 0.05 m), i.e. by e^-11 or more in 5 s."""
 
 
