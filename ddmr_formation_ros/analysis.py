@@ -27,7 +27,11 @@ def _positions(run: RunData) -> tuple[list[str], np.ndarray, np.ndarray]:
 
 def metrics_from_bag(path: str | Path) -> Metrics:
     """Per-robot tracking metrics and the formation's edge errors of the bag at ``path``."""
-    run = read_run(Path(path))
+    return metrics_from_run(read_run(Path(path)))
+
+
+def metrics_from_run(run: RunData) -> Metrics:
+    """Per-robot tracking metrics and the formation's edge errors of a run read from a bag."""
     robots = {}
     for name, r in run.robots.items():
         robots[name] = robot_metrics(r.t, r.x, r.y, r.yaw, r.xd, r.yd, r.thetad)
@@ -52,9 +56,9 @@ class PushFigures:
     structure_time: float | None
 
 
-def push_figures(path: str | Path, push_start: float) -> PushFigures:
-    """Recovery time after a push starting at ``push_start`` (s) and the structure's final s."""
-    run = read_run(Path(path))
+def push_figures(run: RunData, push_start: float) -> PushFigures:
+    """Recovery time after a push starting at ``push_start`` (s) and the structure's final s,
+    from a run read from a bag (the structure's time from the same bag's /formation/progress)."""
     rec = None
     if len(run.robots) > 1:
         _, actual, desired = _positions(run)
@@ -62,6 +66,6 @@ def push_figures(path: str | Path, push_start: float) -> PushFigures:
         t = next(iter(run.robots.values())).t[: worst.size]
         rec = recovery_time(t, worst, push_start)
     s_end = None
-    for _, _, _, msg in iter_messages(path, [protocol.FORMATION_PROGRESS]):
+    for _, _, _, msg in iter_messages(run.path, [protocol.FORMATION_PROGRESS]):
         s_end = msg.time_ref.sec + msg.time_ref.nanosec * 1e-9
     return PushFigures(rec, s_end)

@@ -845,7 +845,8 @@ def reproduce(
         ReproduceError: bad --scenarios or --out (before anything runs).
         ParameterError: a scenario file or --duration is invalid (before anything runs).
     """
-    from .analysis import metrics_from_bag, push_figures
+    from .analysis import metrics_from_run, push_figures
+    from .bag.reader import read_run
     from .plot import FIGURES, plot_bag
 
     if run_launch is None:
@@ -904,10 +905,11 @@ def reproduce(
                              f"{failure}", EXIT_INCOMPLETE, logs, out, options.out)
             messages = sum(counts.values())
             _say(show, f"{label}: metrics and figures")
-            metrics = metrics_from_bag(bag)
+            run = read_run(bag)
+            metrics = metrics_from_run(run)
             push = None
             if plan.name in PUSH_SCENARIOS:
-                push = push_figures(bag, plan.settings.push.start)
+                push = push_figures(run, plan.settings.push.start)
             figures = staging / "figures" / plan.name
             for path in plot_bag(bag, figures, show_progress=show):
                 normalize_png(path)

@@ -11,6 +11,9 @@ import sys
 import time
 from pathlib import Path
 
+from mcap.records import Chunk, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
+
 from ddmr_formation_ros.bag.reader import open_bag
 
 REPO = Path(__file__).resolve().parents[1]
@@ -88,3 +91,19 @@ def assert_consecutive_steps(bag: Path, period_ns: int = 10_000_000) -> int:
         expected = [k * period_ns for k in range(len(ts))]
         assert sorted(ts) == expected, f"{topic}: steps missing or repeated"
     return min(len(ts) for ts in stamps.values())
+
+
+def complete_chunk_messages(path: Path) -> int:
+    """Messages in the chunks that lie wholly in a (cut) MCAP file, counted independently of
+    the package with the mcap library: what a recovery of that file must give back."""
+    n = 0
+    with path.open("rb") as f:
+        try:
+            for record in StreamReader(f, emit_chunks=True).records:
+                if isinstance(record, Chunk):
+                    if len(record.data) != record.uncompressed_size:
+                        break  # the cut one: the reader returns its data short
+                    n += sum(isinstance(r, Message) for r in breakup_chunk(record))
+        except Exception:  # the file ends inside a record header: the chunks before it count
+            pass
+    return n

@@ -160,13 +160,7 @@ class CtcControllerNode(FormationNode):
         stale = any(t < limit for t, _ in self.latest.values())
         if len(self.latest) < len(self.input_names) or stale:
             return None
-        have = {name: value for name, (_, value) in self.latest.items()}
-        # The reference was computed at its own stamp, up to a period before the measurement:
-        # bring it to the measurement's time (both stamps are the ROS clock).
-        lag = (self.stamps[proto.ODOM] - self.stamps[proto.REFERENCE]) * 1e-9
-        if 0.0 < lag <= 2.0 * self.settings.scenario.control_period:
-            have[proto.REFERENCE] = have[proto.REFERENCE].advanced(lag)
-        return have
+        return {name: value for name, (_, value) in self.latest.items()}
 
     def measured_at(self, stamp: int) -> float:
         """When (monotonic s) an input stamped ``stamp`` (ns, ROS clock) was measured: its
@@ -187,6 +181,11 @@ class CtcControllerNode(FormationNode):
             self.get_logger().info("inputs are back: control resumes")
             self.stopped = False
             self.controller.reset()
+        # The reference was computed at its own stamp, up to a period before the measurement:
+        # bring it to the measurement's time (both stamps are the ROS clock).
+        lag = (self.stamps[proto.ODOM] - self.stamps[proto.REFERENCE]) * 1e-9
+        if 0.0 < lag <= 2.0 * self.settings.scenario.control_period:
+            have[proto.REFERENCE] = have[proto.REFERENCE].advanced(lag)
         cmd = self.control(have)
         if not finite(cmd.tau_r, cmd.tau_l):
             self.get_logger().error(self.not_finite(stamp, cmd), throttle_duration_sec=5.0)

@@ -53,11 +53,14 @@ class PlantNode(FormationNode):
             # With a recorder taking part (graph.record, as launch sets it) real time starts
             # ticking once the planner, the controller and the recorder are matched, so the
             # bag holds the run from its first tick; a plant run alone starts at once.
-            start = lambda: self.create_timer(self.period, self.realtime_tick)  # noqa: E731
             if self.settings.graph.record:
-                self.when_open(start)
+                self.when_open(self.start_realtime)
             else:
-                start()
+                self.start_realtime()
+
+    def start_realtime(self) -> None:
+        """Tick every control period of the wall clock from now on."""
+        self.create_timer(self.period, self.realtime_tick)
 
     def publish_state(self) -> None:
         stamp = self.clock.stamp(self.k)

@@ -14,11 +14,9 @@ from pathlib import Path
 import pytest
 import yaml
 from mcap.reader import make_reader
-from mcap.records import Chunk, Message
-from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
-from support import assert_consecutive_steps, payloads, run_cli
+from support import assert_consecutive_steps, complete_chunk_messages, payloads, run_cli
 
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import open_bag
@@ -160,21 +158,6 @@ def test_reindex_reproduces_the_metadata_of_a_healthy_bag(
     assert sorted(p.name for p in bag.iterdir()) == sorted([*digests, "metadata.yaml"])
 
 
-def _complete_chunk_messages(path: Path) -> int:
-    """Messages in the chunks that lie wholly in a (cut) file, counted with the mcap library."""
-    n = 0
-    with path.open("rb") as f:
-        try:
-            for record in StreamReader(f, emit_chunks=True).records:
-                if isinstance(record, Chunk):
-                    if len(record.data) != record.uncompressed_size:
-                        break  # the cut one: the reader returns its data short
-                    n += sum(isinstance(r, Message) for r in breakup_chunk(record))
-        except Exception:  # the cut inside a record header: the chunks before it count
-            pass
-    return n
-
-
 @pytest.mark.parametrize("cut", [0.3, 0.6, 0.93])
 def test_reindex_recovers_a_file_cut_short(tmp_path: Path, plain: Path, cut: float) -> None:
     bag = tmp_path / "crashed"
@@ -184,7 +167,7 @@ def test_reindex_recovers_a_file_cut_short(tmp_path: Path, plain: Path, cut: flo
     (bag / "crashed_0.mcap").write_bytes(damaged)  # what a SIGKILL leaves: no metadata.yaml
     with pytest.raises(BagError, match="reindex"):
         open_bag(bag)
-    expected = _complete_chunk_messages(bag / "crashed_0.mcap")
+    expected = complete_chunk_messages(bag / "crashed_0.mcap")
     assert expected > 0
 
     r = run_cli("reindex", str(bag))

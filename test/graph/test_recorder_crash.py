@@ -16,14 +16,13 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from mcap.records import Chunk, Message
-from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from support import (
     CLI,
     REPO,
     assert_consecutive_steps,
+    complete_chunk_messages,
     kill_all,
     payloads,
     processes_with,
@@ -46,21 +45,6 @@ def _sim_time(log: Path) -> float:
         return 0.0
     found = _PROGRESS.findall(log.read_text(errors="replace"))
     return float(found[-1]) if found else 0.0
-
-
-def _complete_chunk_messages(path: Path) -> int:
-    """Messages in the chunks wholly in the file, counted independently with the mcap library."""
-    n = 0
-    with path.open("rb") as f:
-        try:
-            for record in StreamReader(f, emit_chunks=True).records:
-                if isinstance(record, Chunk):
-                    if len(record.data) != record.uncompressed_size:
-                        break  # cut short: the reader returned less data than the record says
-                    n += sum(isinstance(r, Message) for r in breakup_chunk(record))
-        except Exception:  # the file ends inside a record header: the chunks before count
-            pass
-    return n
 
 
 def test_sigkilled_recorder_bag_is_recovered_by_reindex(tmp_path: Path) -> None:
@@ -103,7 +87,7 @@ def test_sigkilled_recorder_bag_is_recovered_by_reindex(tmp_path: Path) -> None:
     assert raw.startswith(b"\x89MCAP0\r\n") and not raw.endswith(b"\x89MCAP0\r\n")
     with pytest.raises(BagError, match="reindex"):
         open_bag(bag)
-    expected = _complete_chunk_messages(data)
+    expected = complete_chunk_messages(data)
 
     r = run_cli("reindex", str(bag))
     assert r.returncode == 0, r.stderr
