@@ -144,8 +144,11 @@ def planner_messages(
 
 
 def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, bytes]:
-    """Rule 3: one robot's serialized wheel_torque_cmd for t_k (relative name)."""
-    return TORQUE_CMD, wire.encode_torque_command(stamp, cmd.tau_r, cmd.tau_l)
+    """Rule 3: one robot's serialized wheel_torque_cmd for t_k (relative name): the torques
+    (effort) and the wheel-speed reference eta_d they track (velocity)."""
+    return TORQUE_CMD, wire.encode_torque_command(
+        stamp, cmd.tau_r, cmd.tau_l, (cmd.eta_d_r, cmd.eta_d_l)
+    )
 
 
 LOCKSTEP_QOS = QoSProfile(

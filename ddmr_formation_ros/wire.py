@@ -141,12 +141,19 @@ def encode_joint_state(stamp: int, wheels: WheelState) -> bytes:
     )
 
 
-def encode_torque_command(stamp: int, tau_r: float, tau_l: float) -> bytes:
-    """sensor_msgs/JointState wheel_torque_cmd: effort = [tau_r, tau_l] (N m), no position or
-    velocity."""
+def encode_torque_command(
+    stamp: int, tau_r: float, tau_l: float, speed_ref: tuple[float, float] | None = None
+) -> bytes:
+    """sensor_msgs/JointState wheel_torque_cmd: effort = [tau_r, tau_l] (N m); velocity =
+    ``speed_ref``, the controller's wheel-speed reference eta_d = [right, left] (rad/s), when
+    given (empty otherwise); no position. The plant reads only the effort."""
     sec, nsec = divmod(stamp, _NS)
-    return _joint_state_layout(0, 0, 2).pack(
-        ENCAPSULATION, sec, nsec, *_EMPTY, 2, *_NAMES, 0, 0, 2, tau_r, tau_l
+    if speed_ref is None:
+        return _joint_state_layout(0, 0, 2).pack(
+            ENCAPSULATION, sec, nsec, *_EMPTY, 2, *_NAMES, 0, 0, 2, tau_r, tau_l
+        )
+    return _joint_state_layout(0, 2, 2).pack(
+        ENCAPSULATION, sec, nsec, *_EMPTY, 2, *_NAMES, 0, 2, *speed_ref, 2, tau_r, tau_l
     )
 
 

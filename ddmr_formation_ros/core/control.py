@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 from .errors import ParameterError, check_number
+from .estimator import PoseEstimator
 from .robot import RobotParams
 from .types import Pose2D, SlotReference, WheelState
 
@@ -87,10 +88,13 @@ class CtcController:
         params: the model the controller believes in (normally the robot's true parameters).
         gains: controller gains.
         period: control period D (s); the torque is held over it.
+        max_torque: the motors' limit per wheel (N m); 0 for none.
+        estimator: the pose estimate it controls on (None: the measured pose as it is).
     """
 
     def __init__(
-        self, params: RobotParams, gains: ControllerGains, period: float, max_torque: float = 0.0
+        self, params: RobotParams, gains: ControllerGains, period: float, max_torque: float = 0.0,
+        estimator: PoseEstimator | None = None,
     ) -> None:
         check_number("robot.max_wheel_torque", max_torque, 0.0)
         self.params = params
@@ -99,14 +103,21 @@ class CtcController:
         self.max_torque = max_torque
         self._m11, self._m12 = params.mass_entries
         self._vc = params.coriolis_coefficient
+        self.estimator = estimator
         self._qd: tuple[float, float] | None = None
 
     def reset(self) -> None:
-        """Forget the integrated wheel-angle reference (it restarts from the measured angles)."""
+        """Forget the integrated wheel-angle reference (it restarts from the measured angles)
+        and the pose estimate (it restarts from the next measurement)."""
         self._qd = None
+        if self.estimator is not None:
+            self.estimator.reset()
 
     def compute(self, ref: SlotReference, pose: Pose2D, wheels: WheelState) -> ControlOutput:
-        """Torques for this step from the slot reference and the measured pose and wheels."""
+        """Torques for this step from the slot reference and the measured pose and wheels
+        (the pose goes through the estimator first, when there is one)."""
+        if self.estimator is not None:
+            pose = self.estimator.update(pose, wheels)
         g = self.gains
         r, b, l = self.params.wheel_radius, self.params.half_axle, g.control_point
         kx, ky = g.outer_gain

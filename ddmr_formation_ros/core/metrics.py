@@ -16,6 +16,11 @@ import numpy as np
 SETTLING_BAND = 0.01
 """|e| under which a robot counts as settled (m)."""
 
+SMOOTH_AFTER = 1.0
+"""Start of the window of the effort and smoothness figures (s after the first sample): they
+describe how the robot moves once under way, not the start from rest (whose torque kick is
+what the whole-run MSE is about)."""
+
 SETTLED_AFTER = 5.0
 """Start of the "after settling" window (s after the first sample) of mse_x/y_settled.
 
@@ -54,6 +59,83 @@ class RobotMetrics:
     samples: int
     mse_x_settled: float = math.nan
     mse_y_settled: float = math.nan
+    torque_rms: float = math.nan
+    torque_change_rms: float = math.nan
+    torque_flip_fraction: float = math.nan
+    yaw_rate_error_std: float = math.nan
+    yaw_rate_error_max: float = math.nan
+    wheel_speed_error_rms: float = math.nan
+    min_wheel_speed: float = math.nan
+
+
+EFFORT_FIELDS = ("torque_rms", "torque_change_rms", "torque_flip_fraction",
+                 "yaw_rate_error_std", "yaw_rate_error_max", "wheel_speed_error_rms",
+                 "min_wheel_speed")
+"""The effort and smoothness fields of RobotMetrics (samples from SMOOTH_AFTER on; NaN, null in
+JSON, when the run lacks what they need):
+
+* torque_rms: RMS of the commanded wheel torques, both wheels (N m);
+* torque_change_rms: RMS of the step-to-step change tau_k - tau_(k-1), both wheels (N m);
+* torque_flip_fraction: share of steps where that change reverses its sign from the step
+  before (0..1; about 2/3 for white noise, 1 for a period-2 oscillation, small when smooth);
+* yaw_rate_error_std, yaw_rate_error_max: std and max |.| of omega - omega_d, the true yaw
+  rate (ground truth twist) against the slot's (reference) (rad/s);
+* wheel_speed_error_rms: RMS of eta - eta_d, the measured wheel speeds (joint_states)
+  against the controller's own wheel-speed reference (wheel_torque_cmd velocity) (rad/s);
+* min_wheel_speed: the smallest measured wheel speed of either wheel (rad/s; < 0: a wheel
+  ran backwards)."""
+
+
+def effort_figures(
+    t: np.ndarray,
+    torque: np.ndarray | None = None,
+    yaw_rate: np.ndarray | None = None,
+    yaw_rate_d: np.ndarray | None = None,
+    wheel_speed: np.ndarray | None = None,
+    speed_ref: np.ndarray | None = None,
+    after: float = SMOOTH_AFTER,
+) -> dict[str, float]:
+    """The EFFORT_FIELDS of one robot, from samples aligned with ``t`` (s, shape (K,)).
+
+    torque, wheel_speed, speed_ref: [right, left] per sample, shape (K, 2) (N m, rad/s,
+    rad/s); yaw_rate, yaw_rate_d: shape (K,) (rad/s). Any of them may be None (its figures
+    are NaN); rows with a NaN are left out of the figures that use them. Only samples at
+    least ``after`` seconds after the first count.
+    """
+    nan = math.nan
+    out = dict.fromkeys(EFFORT_FIELDS, nan)
+    if t.size == 0:
+        return out
+    late = (t - t[0]) >= after
+    if torque is not None:
+        tau = torque[late]
+        tau = tau[np.isfinite(tau).all(axis=1)]
+        if tau.size:
+            out["torque_rms"] = float(np.sqrt(np.mean(tau * tau)))
+        if len(tau) > 1:
+            d = np.diff(tau, axis=0)
+            out["torque_change_rms"] = float(np.sqrt(np.mean(d * d)))
+        if len(tau) > 2:
+            d = np.diff(tau, axis=0)
+            prod = d[1:] * d[:-1]
+            out["torque_flip_fraction"] = float(np.mean(prod < 0.0))
+    if yaw_rate is not None and yaw_rate_d is not None:
+        dw = (yaw_rate - yaw_rate_d)[late]
+        dw = dw[np.isfinite(dw)]
+        if dw.size:
+            out["yaw_rate_error_std"] = float(np.std(dw))
+            out["yaw_rate_error_max"] = float(np.max(np.abs(dw)))
+    if wheel_speed is not None:
+        ws = wheel_speed[late]
+        ws = ws[np.isfinite(ws).all(axis=1)]
+        if ws.size:
+            out["min_wheel_speed"] = float(np.min(ws))
+        if speed_ref is not None:
+            de = (wheel_speed - speed_ref)[late]
+            de = de[np.isfinite(de).all(axis=1)]
+            if de.size:
+                out["wheel_speed_error_rms"] = float(np.sqrt(np.mean(de * de)))
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,11 +214,14 @@ def robot_metrics(
     x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
     xd: np.ndarray, yd: np.ndarray, thd: np.ndarray,
     settled_after: float = SETTLED_AFTER,
+    **effort: np.ndarray | None,
 ) -> RobotMetrics:
     """Tracking metrics of one robot from aligned samples, shape (K,) each.
 
     ``settled_after`` (s, counted from the first sample) starts the window of the
-    mse_x_settled, mse_y_settled figures.
+    mse_x_settled, mse_y_settled figures. ``effort``: the arrays of :func:`effort_figures`
+    (torque, yaw_rate, yaw_rate_d, wheel_speed, speed_ref), aligned with ``t``; the effort
+    fields are NaN without them.
     """
     if t.size == 0:  # no sample: nothing measured (NaN, and null in JSON)
         nan = math.nan
@@ -157,6 +242,7 @@ def robot_metrics(
         samples=int(t.size),
         mse_x_settled=float(np.mean(ex[late] ** 2)) if settled else math.nan,
         mse_y_settled=float(np.mean(ey[late] ** 2)) if settled else math.nan,
+        **effort_figures(t, **effort),
     )
 
 
