@@ -20,6 +20,7 @@ import yaml
 
 from .core.control import Controller, ControllerGains, CtcController, LeaderFollowerController
 from .core.errors import ParameterError
+from .core.estimator import EstimatorSettings, PoseEstimator
 from .core.formation import SHAPES, Formation, VirtualStructure, shape_offsets
 from .core.noise import MeasurementNoise, NoiseSettings
 from .core.plant import Friction, Plant, PlantState, Push
@@ -37,6 +38,7 @@ DOUBLE, INTEGER, STRING, BOOL, DOUBLES, STRINGS = (
 )
 TIME_MODES = ("lockstep", "realtime")
 CONTROLLER_MODES = ("virtual_structure", "leader_follower")
+ESTIMATORS = ("ekf", "none")
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +181,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _P("controller.realtime.kd", DOUBLE, 37.5, "CTC K_d (1/s) in real-time mode"),
     _P("controller.spring", DOUBLE, 0.0, "Virtual-structure spring k_S on the control point (N/m)"),
     _P("controller.damper", DOUBLE, 0.0, "Virtual-structure damper k_D (N s/m)"),
+    _P("estimator.type", STRING, "ekf",
+       "Pose the controller acts on: ekf (Kalman filter fusing the exact wheel encoders with "
+       "the noisy odometry pose; off while the noise is zero) or none (the measured pose)"),
+    _P("estimator.position_process_stddev", DOUBLE, 1e-6,
+       "EKF process noise q_p: dead-reckoning position error per control period (m), > 0"),
+    _P("estimator.heading_process_stddev", DOUBLE, 1e-6,
+       "EKF process noise q_theta: dead-reckoning heading error per control period (rad), > 0"),
 )
 SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
 
@@ -236,6 +245,7 @@ class Settings:
     feedback_gain: float
     controller_mode: str
     gains: ControllerGains
+    estimator: EstimatorSettings | None
     values: Mapping[str, Any]
 
     @property
@@ -287,8 +297,10 @@ class Settings:
         LeaderFollowerController with its offset from the leader, o_i - o_leader (m).
         """
         i = self.robot_index(robot)
+        estimator = None if self.estimator is None else PoseEstimator(self.robot, self.estimator)
         ctc = CtcController(
-            self.robot, self.gains, self.scenario.control_period, self.max_wheel_torque
+            self.robot, self.gains, self.scenario.control_period, self.max_wheel_torque,
+            estimator,
         )
         if self.controller_mode != "leader_follower" or i == 0:
             return ctc
@@ -524,6 +536,7 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         feedback_gain=feedback_gain,
         controller_mode=_controller_mode(v),
         gains=gains,
+        estimator=_estimator(v, noise),
         values=v,
     )
 
@@ -537,6 +550,19 @@ def _gain_set(v: Mapping[str, Any], prefix: str) -> tuple[tuple[float, float], f
     _positive(name, ky)
     return (kx, ky), _nonnegative(f"{prefix}kp", v[f"{prefix}kp"]), _nonnegative(
         f"{prefix}kd", v[f"{prefix}kd"])
+
+
+def _estimator(v: Mapping[str, Any], noise: NoiseSettings) -> EstimatorSettings | None:
+    """estimator.*, checked: the EKF's settings (it assumes the scenario's measurement noise,
+    as the controller assumes the robot's mass: the sensors' data sheet), None for 'none'."""
+    if _choice("estimator.type", v["estimator.type"], ESTIMATORS) == "none":
+        _positive("estimator.position_process_stddev", v["estimator.position_process_stddev"])
+        _positive("estimator.heading_process_stddev", v["estimator.heading_process_stddev"])
+        return None
+    return EstimatorSettings(
+        noise.position_stddev, noise.heading_stddev,
+        v["estimator.position_process_stddev"], v["estimator.heading_process_stddev"],
+    )
 
 
 def _controller_mode(v: Mapping[str, Any]) -> str:

@@ -24,7 +24,7 @@ innovation covariance S says what the measurements should look like, which a tes
 against the noise the plant draws. Encoder *angles*, not the published wheel speeds, drive
 the prediction: they are exact, the speeds are noisy. Q is the dead reckoning's error per
 period (wheel slip, radius and axle errors on a real robot; here only the midpoint rule's
-O(h^3) error), a tuning parameter (``controller.estimator.*``).
+O(h^3) error), a tuning parameter (``estimator.*``).
 
 With every noise sigma zero the filter is off: the estimate is the measurement itself, bit for
 bit. Pure-Python floats: the update runs in every controller step of ``simulate``.
@@ -59,9 +59,9 @@ class EstimatorSettings:
     def __post_init__(self) -> None:
         check_number("noise.position_stddev", self.position_stddev, 0.0)
         check_number("noise.heading_stddev", self.heading_stddev, 0.0)
-        check_number("controller.estimator.position_process_stddev",
+        check_number("estimator.position_process_stddev",
                      self.position_process_stddev, 0.0, strict=True)
-        check_number("controller.estimator.heading_process_stddev",
+        check_number("estimator.heading_process_stddev",
                      self.heading_process_stddev, 0.0, strict=True)
 
     @property
@@ -103,6 +103,11 @@ class PoseEstimator:
         self._angles = (0.0, 0.0)
         self.innovation: tuple[float, float, float] | None = None
         self.nis: float | None = None
+
+    @property
+    def estimate(self) -> tuple[float, float, float] | None:
+        """The current estimate (x m, y m, theta rad), None before the first update."""
+        return self._x
 
     @property
     def covariance(self) -> tuple[float, ...]:

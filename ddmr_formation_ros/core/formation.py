@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from . import jet as J
 from .errors import ParameterError, check_number
@@ -236,6 +236,14 @@ class VirtualStructure:
     def initial_slots(self) -> list[SlotReference]:
         """The slots at s = 0 (where the robots start, at rest)."""
         return self._slots(0.0, 1.0)[1]
+
+    def hold(self) -> tuple[StructureState, list[SlotReference]]:
+        """The structure at its current s, at rest (ds/dt = 0): slots with zero velocity and
+        acceleration, and no step taken. Real time holds the structure so until every
+        controller tracks its slot, so that the start does not run ahead of the robots."""
+        state, refs = self._slots(self.s, 1.0)
+        rest = [SlotReference(r.x, r.y, r.theta, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for r in refs]
+        return replace(state, rate=0.0, vx=0.0, vy=0.0, psi_dot=0.0), rest
 
     def initial_heading(self) -> float:
         """The structure's heading psi at s = 0 (rad): every robot starts with it."""

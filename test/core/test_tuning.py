@@ -1,144 +1,135 @@
-"""The default gains meet the project's targets and keep their stability margins.
+"""The default gains and estimator meet the project's targets and keep their margins.
 
-Targets (README, "Controller tuning"): with the default (lockstep) gains, every robot and axis
-at most 4.5e-10 m^2 undisturbed and 1e-6 m^2 disturbed, over the whole run from rest and after
-settling (samples from SETTLED_AFTER = 5 s on). Whole-run figures come from full-length runs
-except where a 20 s run's figure is an upper bound of the full run's (the error after 20 s is
-negligible and the shorter run divides the same transient by fewer samples).
+Targets (README, "Controller tuning"): with the lockstep set, every robot and axis at most
+4.5e-10 m^2 undisturbed and 1e-6 m^2 disturbed, over the whole run from rest and after
+settling (samples from SETTLED_AFTER = 5 s on); on the disturbed scenarios, after the first
+second, the torque-change RMS and the yaw-rate error std at most 0.05 (N m, rad/s), the torque
+RMS at most 1.2x the friction-only run's, no wheel running backwards on the circle. The
+real-time set is stable with a one-period delay and +-20 % model error. Whole-run figures come
+from full-length runs except where a 20 s run's figure is an upper bound of the full run's
+(the error after 20 s is negligible and the shorter run divides the same transient by fewer
+samples).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
-import numpy as np
 import pytest
 
-from ddmr_formation_ros.core.control import ControllerGains, CtcController
+from ddmr_formation_ros.core.control import ControllerGains
 from ddmr_formation_ros.core.metrics import SETTLED_AFTER, RobotMetrics, robot_metrics
 from ddmr_formation_ros.settings import SPECS, load_settings
+from ddmr_formation_ros.tuning import closed_loop, team_metrics
 
 UNDISTURBED_TARGET = 4.5e-10  # m^2
 DISTURBED_TARGET = 1e-6  # m^2
+SMOOTH_TARGET = 0.05  # N m (torque change RMS) and rad/s (yaw-rate error std)
+NO_NOISE = {"noise.position_stddev": 0.0, "noise.heading_stddev": 0.0,
+            "noise.wheel_speed_stddev": 0.0}
 
 
-ROBUST_GAINS = {"controller.outer_gain": [20.0, 20.0], "controller.kp": 600.0,
-                "controller.kd": 37.5}
-"""The delay-tolerant gain set of the README ("Controller tuning")."""
+def _realtime_gains() -> ControllerGains:
+    settings, _ = load_settings("eight", overrides={"scenario.time_mode": "realtime"})
+    return settings.gains
 
 
-def _run(
-    scenario: str, duration: float, delay: int = 0, model_scale: float = 1.0,
-    gains: dict | None = None,
-) -> tuple[list[RobotMetrics], np.ndarray]:
-    """Run a scenario (default gains unless ``gains`` overrides them); returns each robot's
-    metrics and the error |e| (m), shape (robots, samples).
-
-    ``delay = 1`` applies every torque one period late (the previous step's command, zero
-    torque over the first period): a sustained one-period delay. ``model_scale`` multiplies
-    the body mass and inertia the controller believes in (the plant keeps the true ones).
-    """
-    settings, _ = load_settings(
-        scenario, overrides={"scenario.duration": duration, **(gains or {})}
-    )
-    period = settings.scenario.control_period
-    model = dataclasses.replace(
-        settings.robot,
-        body_mass=settings.robot.body_mass * model_scale,
-        body_inertia=settings.robot.body_inertia * model_scale,
-    )
-    units = [settings.robot_unit(r) for r in settings.robots]
-    planner = settings.virtual_structure()
-    controllers = [CtcController(model, settings.gains, period) for _ in settings.robots]
-    n, k_end = len(units), settings.scenario.steps
-    cols = {key: np.zeros((n, k_end + 1)) for key in ("x", "y", "yaw", "xd", "yd", "thd")}
-    held = [(0.0, 0.0)] * n
-    for k in range(k_end + 1):
-        samples = [u.sample() for u in units]
-        _, refs = planner.step([(s.ground_truth.x, s.ground_truth.y) for s in samples])
-        cmds = [
-            c.compute(ref, s.odom, s.wheels)
-            for c, ref, s in zip(controllers, refs, samples, strict=True)
-        ]
-        for i, (s, ref) in enumerate(zip(samples, refs, strict=True)):
-            gt = s.ground_truth
-            for key, value in (("x", gt.x), ("y", gt.y), ("yaw", gt.yaw),
-                               ("xd", ref.x), ("yd", ref.y), ("thd", ref.theta)):
-                cols[key][i, k] = value
-        if not all(math.isfinite(v) for c in cmds for v in (c.tau_r, c.tau_l)):
-            break
-        now = [(c.tau_r, c.tau_l) for c in cmds]
-        if k < k_end:
-            for u, tau in zip(units, held if delay else now, strict=True):
-                u.apply(tau[0], tau[1], k * period, period)
-        held = now
-    t = np.arange(k_end + 1) * period
-    metrics = [
-        robot_metrics(t, *(cols[key][i] for key in ("x", "y", "yaw", "xd", "yd", "thd")))
-        for i in range(n)
-    ]
-    err = np.hypot(cols["xd"] - cols["x"], cols["yd"] - cols["y"])
-    return metrics, err
+def _metrics(scenario: str, duration: float, **options: object) -> list[RobotMetrics]:
+    settings, _ = load_settings(scenario, overrides={"scenario.duration": duration})
+    return team_metrics(settings, **options)
 
 
 def test_defaults_agree_between_schema_and_dataclass() -> None:
     gains = ControllerGains()
-    assert SPECS["controller.outer_gain"].default == list(gains.outer_gain) == [30.0, 30.0]
-    assert SPECS["controller.kp"].default == gains.kp == 2500.0
-    assert SPECS["controller.kd"].default == gains.kd == 120.0
+    assert SPECS["controller.outer_gain"].default == list(gains.outer_gain)
+    assert SPECS["controller.kp"].default == gains.kp
+    assert SPECS["controller.kd"].default == gains.kd
     assert SPECS["controller.control_point"].default == gains.control_point == 0.05
-    # real time has its own (delay-tolerant) set, the one ROBUST_GAINS names
-    assert [SPECS[k.replace("controller.", "controller.realtime.")].default
-            for k in ROBUST_GAINS] == list(ROBUST_GAINS.values())
 
 
 def test_realtime_mode_uses_the_realtime_gains() -> None:
     lockstep, _ = load_settings("eight")
-    realtime, _ = load_settings("eight", overrides={"scenario.time_mode": "realtime"})
+    realtime = _realtime_gains()
     assert lockstep.gains == ControllerGains()
-    assert (realtime.gains.outer_gain, realtime.gains.kp, realtime.gains.kd) == (
-        (20.0, 20.0), 600.0, 37.5)
+    assert (list(realtime.outer_gain), realtime.kp, realtime.kd) == (
+        SPECS["controller.realtime.outer_gain"].default, SPECS["controller.realtime.kp"].default,
+        SPECS["controller.realtime.kd"].default)
+    assert realtime != lockstep.gains
 
 
 @pytest.mark.parametrize(("scenario", "duration"), [("circle", 188.5), ("eight", 125.7)])
 def test_undisturbed_targets_whole_run_and_settled(scenario: str, duration: float) -> None:
     """The full run (the whole-run MSE divides by all of its samples): about 3 s here."""
-    metrics, _ = _run(scenario, duration)
-    for m in metrics:
+    for m in _metrics(scenario, duration):
         assert max(m.mse_x, m.mse_y) <= UNDISTURBED_TARGET
         assert max(m.mse_x_settled, m.mse_y_settled) <= UNDISTURBED_TARGET
         # The start from rest is what the whole-run figure holds; it is still there.
         assert m.mse_x + m.mse_y > m.mse_x_settled + m.mse_y_settled
 
 
-@pytest.mark.parametrize("scenario", ["circle_disturbed", "eight_disturbed"])
-def test_disturbed_targets_whole_run_and_settled(scenario: str) -> None:
-    # The eight's friction transient is too large for a 20 s window's whole-run figure to
-    # bound the full run's: run it whole (125.7 s, about 2.5 s here).
-    metrics, _ = _run(scenario, 125.7 if scenario == "eight_disturbed" else 20.0)
+@pytest.fixture(scope="module", params=[("circle_disturbed", 188.5), ("eight_disturbed", 125.7)],
+                ids=["circle_disturbed", "eight_disturbed"])
+def disturbed(request: pytest.FixtureRequest) -> tuple[str, list[RobotMetrics],
+                                                       list[RobotMetrics]]:
+    """A whole disturbed run and the same run with the noise off (friction only)."""
+    scenario, duration = request.param
+    settings, _ = load_settings(scenario, overrides={"scenario.duration": duration})
+    quiet, _ = load_settings(scenario, overrides={"scenario.duration": duration, **NO_NOISE})
+    return scenario, team_metrics(settings), team_metrics(quiet)
+
+
+def test_disturbed_targets_whole_run_and_settled(disturbed) -> None:
+    _, metrics, _ = disturbed
     for m in metrics:
         assert max(m.mse_x, m.mse_y) <= DISTURBED_TARGET
         assert max(m.mse_x_settled, m.mse_y_settled) <= DISTURBED_TARGET
 
 
+def test_disturbed_runs_are_smooth(disturbed) -> None:
+    """The noise reaches neither the torques nor the turn rate: every robot after the first
+    second (before the pose estimator: 0.63-0.70 N m, 0.36-0.39 rad/s)."""
+    scenario, metrics, quiet = disturbed
+    for m, q in zip(metrics, quiet, strict=True):
+        assert m.torque_change_rms <= SMOOTH_TARGET
+        assert m.yaw_rate_error_std <= SMOOTH_TARGET
+        assert m.torque_rms <= 1.2 * q.torque_rms
+        if scenario.startswith("circle"):
+            assert m.min_wheel_speed > 0.0  # no wheel runs backwards (true wheel speeds)
+
+
+def test_the_raw_pose_shakes_the_robots() -> None:
+    """The check above can fail: without the estimator the same gains shake the robots."""
+    for m in _metrics("circle_disturbed", 10.0, estimator=False):
+        assert m.torque_change_rms > 10 * SMOOTH_TARGET
+        assert m.yaw_rate_error_std > 5 * SMOOTH_TARGET
+
+
 @pytest.mark.parametrize("model_scale", [0.8, 1.2])
-def test_stable_with_one_period_delay_and_model_error(model_scale: float) -> None:
-    """The robust gain set on the figure-eight (turning, so both wheel modes are excited) with
+def test_realtime_set_stable_with_one_period_delay_and_model_error(model_scale: float) -> None:
+    """The real-time set on the figure-eight (turning, so both wheel modes are excited) with
     every torque one period late and the controller's mass and inertia off by -20 % or +20 %:
-    still converges (the defaults K = 10, kp = 900, kd = 60 diverge here within 3 s at +10 %)."""
-    _, err = _run("eight", 10.0, delay=1, model_scale=model_scale, gains=ROBUST_GAINS)
-    assert np.all(np.isfinite(err))
+    still converges."""
+    settings, _ = load_settings("eight", overrides={"scenario.duration": 10.0})
+    trace = closed_loop(settings, gains=_realtime_gains(), delay=True, model_scale=model_scale)
+    err = trace.error
+    assert err.shape[1] == 1001 and all(math.isfinite(v) for v in err.ravel())
     assert err.max() < 0.02  # m: the start-from-rest transient, nothing more
     assert err[:, -100:].max() < 1e-5  # m, over the last second
+
+
+def test_lockstep_set_has_no_delay_margin() -> None:
+    """Why real time has its own set: the lockstep set diverges with a one-period delay."""
+    settings, _ = load_settings("eight", overrides={"scenario.duration": 10.0})
+    err = closed_loop(settings, delay=True).error
+    assert not (err[:, -1].max() < 1e-3)  # diverged (or NaN)
 
 
 def test_one_period_delay_bound_on_the_first_sample() -> None:
     """With a one-period delay nothing moves the robot over [0, D], so the first sampled error
     is the slot's own displacement, about v0 D = 5 mm on the eight: the bound of the README
     (whole-run MSE >= (v0 D)^2 / K = 2.0e-9 m^2 for robot1 on the eight)."""
-    _, err = _run("eight", 0.05, delay=1)
-    settings, _ = load_settings("eight")
+    settings, _ = load_settings("eight", overrides={"scenario.duration": 0.05})
+    err = closed_loop(settings, delay=True).error
     slot = settings.virtual_structure()
     refs0 = slot.step([(0.0, 0.0)] * 3)[1]
     refs1 = slot.step([(0.0, 0.0)] * 3)[1]
@@ -149,6 +140,8 @@ def test_one_period_delay_bound_on_the_first_sample() -> None:
 
 
 def test_settled_fields_are_the_tail_means() -> None:
+    import numpy as np
+
     t = np.arange(0.0, 10.0, 0.5)
     ex = np.where(t < SETTLED_AFTER, 1.0, 0.1)
     z = np.zeros_like(t)
@@ -163,6 +156,7 @@ def test_settled_fields_are_the_tail_means() -> None:
 @pytest.mark.parametrize("model_scale", [0.8, 1.25])
 def test_default_gains_tolerate_model_error_without_delay(model_scale: float) -> None:
     """The lockstep set with the controller's mass and inertia off by -20 % or +25 %."""
-    _, err = _run("eight", 10.0, model_scale=model_scale)
-    assert np.all(np.isfinite(err))
+    settings, _ = load_settings("eight", overrides={"scenario.duration": 10.0})
+    err = closed_loop(settings, model_scale=model_scale).error
+    assert all(math.isfinite(v) for v in err.ravel())
     assert err[:, -100:].max() < 1e-6  # m, over the last second

@@ -128,6 +128,9 @@ RANGES: dict[str, tuple[dict[str, Any], list[Any]] | None] = {
     "controller.realtime.kd": ({}, [-1.0]),
     "controller.spring": ({}, [-1.0]),
     "controller.damper": ({}, [-1.0]),
+    "estimator.type": ({}, ["kalman"]),
+    "estimator.position_process_stddev": ({}, [0.0, -1e-6]),
+    "estimator.heading_process_stddev": ({}, [0.0, -1e-6]),
 }
 # List parameters of the wrong length (every one holds 2 values, or one per robot).
 WRONG_LENGTHS: dict[str, list[list[Any]]] = {
