@@ -378,6 +378,16 @@ def decode_torque_command(data: bytes) -> tuple[int, tuple[float, float]]:
     return stamp, _pair(what, "effort", eff, order)
 
 
+def decode_speed_reference(data: bytes) -> tuple[int, tuple[float, float] | None]:
+    """(stamp ns, eta_d = (right, left) rad/s) of a serialized wheel_torque_cmd: the
+    controller's wheel-speed reference in its velocity, mapped by joint name; None when the
+    velocity is empty (a controller that does not publish it). WireError: bad joint names, or a
+    velocity that is not two finite values."""
+    what = "wheel torque command"
+    stamp, order, (_, vel, _) = _joint_arrays(data, what)
+    return stamp, _pair(what, "velocity", vel, order) if vel else None
+
+
 _REF_FIELDS = ("transforms[0].translation.x", "transforms[0].translation.y",
                "transforms[0].rotation.x", "transforms[0].rotation.y",
                "transforms[0].rotation.z", "transforms[0].rotation.w",

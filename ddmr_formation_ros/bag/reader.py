@@ -357,6 +357,14 @@ class RobotRun:
             NaN where no command carries the stamp; None when the bag has no such topic.
         wheel_speed: measured wheel speeds [right, left] (rad/s) from joint_states, shape
             (N, 2), NaN where missing; None when the bag has no such topic.
+        yaw_rate: true yaw rate omega, ground_truth twist angular.z (rad/s), shape (N,).
+        yaw_rate_d: the slot's yaw rate omega_d, reference velocities angular.z (rad/s), at
+            the row's stamp (constant over the first-order move of a real-time pairing),
+            shape (N,).
+        speed_ref: the controller's wheel-speed reference eta_d [right, left] (rad/s) from
+            wheel_torque_cmd velocity, shape (N, 2), NaN where no command carries the stamp,
+            its velocity is empty (older controllers) or its torques do not decode; None when
+            the bag has no wheel_torque_cmd.
     """
 
     name: str
@@ -370,6 +378,9 @@ class RobotRun:
     thetad: FloatArray
     torque: FloatArray | None
     wheel_speed: FloatArray | None
+    yaw_rate: FloatArray
+    yaw_rate_d: FloatArray
+    speed_ref: FloatArray | None
 
 
 @dataclass(frozen=True)
@@ -393,7 +404,7 @@ def natural_key(name: str) -> list[str | int]:
     return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
 
 
-_NAN3 = (math.nan, math.nan, math.nan)
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
 _NAN2 = (math.nan, math.nan)
 
 
@@ -402,7 +413,8 @@ _RUN_TOPIC = re.compile(r"^/(?P<robot>.+)/(?P<kind>ground_truth|reference|wheel_
 
 
 def read_run(path: str | os.PathLike[str]) -> RunData:
-    """Read every robot's actual and desired motion (and torques, wheel speeds) from a bag.
+    """Read every robot's actual and desired motion (and torques, wheel speeds, the
+    controller's wheel-speed reference) from a bag.
 
     A robot is any namespace with both ``/<robot>/ground_truth`` and ``/<robot>/reference``.
     Messages are decoded straight from their CDR bytes (:mod:`ddmr_formation_ros.wire`); a
@@ -435,7 +447,7 @@ def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
     from ddmr_formation_ros.bag.mcap_index import IndexUnusable, read_channels
 
     decoders = {"ground_truth": run_decode.decode_actual, "reference": run_decode.decode_desired,
-                "wheel_torque_cmd": run_decode.decode_torque,
+                "wheel_torque_cmd": run_decode.decode_command,
                 "joint_states": run_decode.decode_speed}
     parts: dict[str, list[tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]]] = {}
     try:
@@ -479,8 +491,9 @@ def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
             dt = (stamps - ref_stamps[ref_rows]).astype(np.float64) * 1e-9
         r = ref[ref_rows]
         des = np.column_stack([r[:, 0] + r[:, 3] * dt, r[:, 1] + r[:, 4] * dt,
-                               r[:, 2] + r[:, 5] * dt])
+                               r[:, 2] + r[:, 5] * dt, r[:, 5]])
         a = act[np.searchsorted(act_stamps, stamps)]
+        command = _at_stamps(merged.get(f"/{robot}/wheel_torque_cmd"), stamps)
         runs[robot] = RobotRun(
             name=robot,
             stamp_ns=stamps.astype(np.int64),
@@ -491,8 +504,11 @@ def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
             xd=des[:, 0].copy(),
             yd=des[:, 1].copy(),
             thetad=des[:, 2].copy(),
-            torque=_at_stamps(merged.get(f"/{robot}/wheel_torque_cmd"), stamps),
+            torque=None if command is None else command[:, :2].copy(),
             wheel_speed=_at_stamps(merged.get(f"/{robot}/joint_states"), stamps),
+            yaw_rate=a[:, 3].copy(),
+            yaw_rate_d=des[:, 3].copy(),
+            speed_ref=None if command is None else command[:, 2:].copy(),
         )
     return RunData(path=path, robots=runs)
 
@@ -520,6 +536,8 @@ def _at_stamps(series: tuple[NDArray[np.int64], FloatArray] | None, stamps: NDAr
 
 def _read_run_records(path: Path) -> RunData:
     """:func:`read_run` reading every record of the wanted topics (any readable bag)."""
+    from ddmr_formation_ros.bag import run_decode
+
     with open_bag(path) as bag:
         robots = sorted(
             (
@@ -530,17 +548,17 @@ def _read_run_records(path: Path) -> RunData:
             ),
             key=natural_key,
         )
-        actual: dict[str, dict[int, tuple[float, float, float]]] = {r: {} for r in robots}
+        actual: dict[str, dict[int, tuple[float, ...]]] = {r: {} for r in robots}
         desired: dict[str, dict[int, SlotReference | None]] = {r: {} for r in robots}
-        torque: dict[str, dict[int, tuple[float, float]]] = {}
+        command: dict[str, dict[int, tuple[float, ...]]] = {}
         speed: dict[str, dict[int, tuple[float, float]]] = {}
         handlers: dict[str, tuple[str, str]] = {}
         for robot in robots:
             handlers[f"/{robot}/ground_truth"] = (robot, "actual")
             handlers[f"/{robot}/reference"] = (robot, "desired")
             if f"/{robot}/wheel_torque_cmd" in bag.topics:
-                handlers[f"/{robot}/wheel_torque_cmd"] = (robot, "torque")
-                torque[robot] = {}
+                handlers[f"/{robot}/wheel_torque_cmd"] = (robot, "command")
+                command[robot] = {}
             if f"/{robot}/joint_states" in bag.topics:
                 handlers[f"/{robot}/joint_states"] = (robot, "speed")
                 speed[robot] = {}
@@ -552,19 +570,18 @@ def _read_run_records(path: Path) -> RunData:
                 continue
             try:
                 if kind == "actual":
-                    pose = wire.decode_odometry(raw)[1]
-                    actual[robot][stamp] = (pose.x, pose.y, pose.yaw)
+                    actual[robot][stamp] = run_decode.actual_row(raw)
                 elif kind == "desired":
                     desired[robot][stamp] = wire.decode_reference(raw)[1]
-                elif kind == "torque":
-                    torque[robot][stamp] = wire.decode_torque_command(raw)[1]
+                elif kind == "command":
+                    command[robot][stamp] = run_decode.command_row(raw)
                 else:
                     w = wire.decode_joint_state(raw)[1]
                     speed[robot][stamp] = (w.speed_r, w.speed_l)
             except ValueError:  # wire.WireError, or a name that is not UTF-8
-                table = {"actual": actual, "desired": desired, "torque": torque, "speed": speed}
+                table = {"actual": actual, "desired": desired, "command": command, "speed": speed}
                 table[kind][robot][stamp] = (
-                    _NAN3 if kind == "actual" else None if kind == "desired" else _NAN2
+                    None if kind == "desired" else _NAN2 if kind == "speed" else _NAN4
                 )
 
     runs: dict[str, RobotRun] = {}
@@ -575,9 +592,10 @@ def _read_run_records(path: Path) -> RunData:
             des = [_slot_pose(desired[robot][s], s, s) for s in stamps]
         else:
             stamps, des = _as_of(actual[robot], desired[robot])
-        act = np.array([actual[robot][s] for s in stamps], dtype=float).reshape(-1, 3)
-        des_array = np.array(des, dtype=float).reshape(-1, 3)
+        act = np.array([actual[robot][s] for s in stamps], dtype=float).reshape(-1, 4)
+        des_array = np.array(des, dtype=float).reshape(-1, 4)
         stamp_array = np.array(stamps, dtype=np.int64)
+        cmd = _aligned(command.get(robot), stamps, 4)
         runs[robot] = RobotRun(
             name=robot,
             stamp_ns=stamp_array,
@@ -588,18 +606,23 @@ def _read_run_records(path: Path) -> RunData:
             xd=des_array[:, 0],
             yd=des_array[:, 1],
             thetad=des_array[:, 2],
-            torque=_aligned(torque.get(robot), stamps),
+            torque=None if cmd is None else cmd[:, :2].copy(),
             wheel_speed=_aligned(speed.get(robot), stamps),
+            yaw_rate=act[:, 3],
+            yaw_rate_d=des_array[:, 3],
+            speed_ref=None if cmd is None else cmd[:, 2:].copy(),
         )
     return RunData(path=Path(path), robots=runs)
 
 
-def _slot_pose(ref: SlotReference | None, ref_stamp: int, at: int) -> tuple[float, float, float]:
-    """The slot's (x, y, theta) at stamp ``at``, moved forward from ``ref_stamp`` to first order."""
+def _slot_pose(ref: SlotReference | None, ref_stamp: int, at: int
+               ) -> tuple[float, float, float, float]:
+    """The slot's (x, y, theta, omega) at stamp ``at``, moved forward from ``ref_stamp`` to
+    first order."""
     if ref is None:
-        return _NAN3
+        return _NAN4
     dt = (at - ref_stamp) * 1e-9
-    return (ref.x + ref.vx * dt, ref.y + ref.vy * dt, ref.theta + ref.omega * dt)
+    return (ref.x + ref.vx * dt, ref.y + ref.vy * dt, ref.theta + ref.omega * dt, ref.omega)
 
 
 def _ref_interval(ref_stamps: NDArray[np.int64]) -> int:
@@ -608,8 +631,8 @@ def _ref_interval(ref_stamps: NDArray[np.int64]) -> int:
 
 
 def _as_of(
-    actual: dict[int, tuple[float, float, float]], desired: dict[int, SlotReference | None]
-) -> tuple[list[int], list[tuple[float, float, float]]]:
+    actual: dict[int, tuple[float, ...]], desired: dict[int, SlotReference | None]
+) -> tuple[list[int], list[tuple[float, float, float, float]]]:
     """Pair each ground-truth stamp with the latest reference at or before it."""
     ref_stamps = sorted(desired)
     stamps, des = [], []
@@ -623,9 +646,11 @@ def _as_of(
     return stamps, des
 
 
-def _aligned(values: dict[int, tuple[float, float]] | None, stamps: list[int]) -> FloatArray | None:
-    """Return ``values`` at ``stamps`` as an (N, 2) array, NaN where missing; None if absent."""
+def _aligned(values: dict[int, tuple[float, ...]] | None, stamps: list[int], width: int = 2
+             ) -> FloatArray | None:
+    """Return ``values`` at ``stamps`` as an (N, width) array, NaN where missing; None if
+    absent."""
     if values is None:
         return None
-    nan = (math.nan, math.nan)
-    return np.array([values.get(s, nan) for s in stamps], dtype=float).reshape(-1, 2)
+    nan = (math.nan,) * width
+    return np.array([values.get(s, nan) for s in stamps], dtype=float).reshape(-1, width)

@@ -19,7 +19,7 @@ import contextlib
 import math
 import struct
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +27,8 @@ from numpy.typing import NDArray
 from ddmr_formation_ros import wire
 from ddmr_formation_ros.bag.mcap_index import ChannelPayloads, gather, same_bytes
 
-__all__ = ["decode_actual", "decode_desired", "decode_speed", "decode_torque"]
+__all__ = ["actual_row", "command_row", "decode_actual", "decode_command", "decode_desired",
+           "decode_speed"]
 
 FloatArray = NDArray[np.float64]
 Rows = NDArray[np.int64]
@@ -82,11 +83,13 @@ class _Layout:
         fixed: (offset, template bytes) that a payload must repeat to share the layout.
         end: payload size needed (bytes).
         values: offset of each group of doubles, by name.
+        counts: the number of doubles of each array of variable length (JointState), by name.
     """
 
     fixed: tuple[tuple[int, bytes], ...]
     end: int
     values: dict[str, int]
+    counts: dict[str, int] = field(default_factory=dict)
 
 
 def _odometry_layout(data: bytes) -> _Layout:
@@ -120,13 +123,14 @@ def _joint_state_layout(data: bytes) -> _Layout:
     tr.string()
     for _ in range(tr.u32()[1]):
         tr.string()
-    fixed, values = [], {}
+    fixed, values, counts = [], {}, {}
     for name in ("position", "velocity", "effort"):
         at, n = tr.u32()
         fixed.append((at, data[at:at + 4]))
+        counts[name] = n
         values[name] = tr.doubles(n) if n else tr.end
     fixed[0] = (_STAMP_END, data[_STAMP_END:fixed[0][0] + 4])
-    return _Layout(tuple(fixed), tr.end, values)
+    return _Layout(tuple(fixed), tr.end, values, counts)
 
 
 def _stamps(p: ChannelPayloads) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -198,9 +202,11 @@ def _nan_unless(good: NDArray[np.bool_], values: FloatArray) -> FloatArray:
 # ------------------------------------------------------------------------------ per topic
 
 
-def _actual_slow(data: bytes) -> tuple[float, ...]:
+def actual_row(data: bytes) -> tuple[float, ...]:
+    """x, y (m), yaw (rad), yaw rate omega (rad/s) of a ground_truth; ValueError if it does
+    not decode."""
     pose = wire.decode_odometry(data)[1]
-    return pose.x, pose.y, pose.yaw
+    return pose.x, pose.y, pose.yaw, pose.omega
 
 
 def _actual_fast(p: ChannelPayloads, rows: Rows, lay: _Layout) -> FloatArray:
@@ -209,12 +215,13 @@ def _actual_fast(p: ChannelPayloads, rows: Rows, lay: _Layout) -> FloatArray:
     yaw, nonzero = _yaw(pose[:, 3:7])
     checked = np.column_stack([pose[:, [0, 1, 3, 4, 5, 6]], twist[:, [0, 5]]])
     good = np.isfinite(checked).all(axis=1) & nonzero
-    return _nan_unless(good, np.column_stack([pose[:, 0], pose[:, 1], yaw]))
+    return _nan_unless(good, np.column_stack([pose[:, 0], pose[:, 1], yaw, twist[:, 5]]))
 
 
 def decode_actual(p: ChannelPayloads) -> tuple[NDArray[np.int64], FloatArray]:
-    """ground_truth (nav_msgs/Odometry): columns x, y (m), yaw (rad)."""
-    return _decode(p, 3, _odometry_layout, _actual_slow, _actual_fast)
+    """ground_truth (nav_msgs/Odometry): columns x, y (m), yaw (rad), yaw rate twist
+    angular.z (rad/s); see :func:`actual_row`."""
+    return _decode(p, 4, _odometry_layout, actual_row, _actual_fast)
 
 
 def _desired_slow(data: bytes) -> tuple[float, ...]:
@@ -265,17 +272,34 @@ def decode_speed(p: ChannelPayloads) -> tuple[NDArray[np.int64], FloatArray]:
     return _decode(p, 2, _joint_state_layout, _speed_slow, _speed_fast)
 
 
-def _torque_slow(data: bytes) -> tuple[float, ...]:
-    return wire.decode_torque_command(data)[1]
+_NAN2 = (math.nan, math.nan)
 
 
-def _torque_fast(p: ChannelPayloads, rows: Rows, lay: _Layout) -> FloatArray:
+def command_row(data: bytes) -> tuple[float, ...]:
+    """tau_r, tau_l (N m), eta_d_r, eta_d_l (rad/s) of a wheel_torque_cmd: the torques
+    (effort) and the controller's wheel-speed reference (velocity; NaN when it is empty or not
+    two finite values). ValueError when the torques do not decode."""
+    tau = wire.decode_torque_command(data)[1]
+    try:
+        eta = wire.decode_speed_reference(data)[1] or _NAN2
+    except ValueError:
+        eta = _NAN2
+    return (*tau, *eta)
+
+
+def _command_fast(p: ChannelPayloads, rows: Rows, lay: _Layout) -> FloatArray:
     order = _wheel_order(p, rows)
-    eff = _doubles(p, rows, lay.values["effort"], 2)
-    return _nan_unless(np.isfinite(eff).all(axis=1), eff[:, order])
+    eff = _doubles(p, rows, lay.values["effort"], 2)[:, order]
+    eta = np.full_like(eff, np.nan)
+    if lay.counts["velocity"] == 2:  # else wire finds no reference (empty, or not a pair)
+        vel = _doubles(p, rows, lay.values["velocity"], 2)[:, order]
+        finite = np.isfinite(vel).all(axis=1)
+        eta[finite] = vel[finite]
+    return _nan_unless(np.isfinite(eff).all(axis=1), np.column_stack([eff, eta]))
 
 
-def decode_torque(p: ChannelPayloads) -> tuple[NDArray[np.int64], FloatArray]:
-    """wheel_torque_cmd (JointState): columns commanded torque right, left (N m)."""
-    return _decode(p, 2, _joint_state_layout, _torque_slow, _torque_fast)
+def decode_command(p: ChannelPayloads) -> tuple[NDArray[np.int64], FloatArray]:
+    """wheel_torque_cmd (JointState): columns commanded torque right, left (N m) and the
+    wheel-speed reference eta_d right, left (rad/s); see :func:`command_row`."""
+    return _decode(p, 4, _joint_state_layout, command_row, _command_fast)
 

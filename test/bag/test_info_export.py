@@ -34,7 +34,8 @@ MS = 1_000_000
 ODOM = "nav_msgs/msg/Odometry"
 REF = "trajectory_msgs/msg/MultiDOFJointTrajectory"
 JS = "sensor_msgs/msg/JointState"
-FIELDS = ("stamp_ns", "t", "x", "y", "yaw", "xd", "yd", "thetad", "torque", "wheel_speed")
+FIELDS = ("stamp_ns", "t", "x", "y", "yaw", "xd", "yd", "thetad", "torque", "wheel_speed",
+          "yaw_rate", "yaw_rate_d", "speed_ref")
 
 
 def pose(k: int, sign: float = 1.0) -> Pose2D:
@@ -73,6 +74,8 @@ def odd_bag(path: Path, broken: bool = True, **options: object) -> None:
     longer frame name (another layout), k=6 is rclpy-serialized (other padding, extra
     bytes), k=7 a truncated ground truth, k=8 a duplicate stamp (the later one wins), k=9 a
     big-endian flag; joint_states swap the joint order from k=5, torques have NaN at k=2.
+    Commands carry the wheel-speed reference (velocity) at even k except 10, where it is NaN;
+    k=11 has three velocities, the odd others none.
     robot2: references stamped 3 ms after the ground truth (real-time pairing). Without
     ``broken``, k=7 and k=9 are regular (every message then deserializes in rosbags).
     """
@@ -118,7 +121,13 @@ def odd_bag(path: Path, broken: bool = True, **options: object) -> None:
                 js = conv.serialize(msg)
             bag.write(h["/robot1/joint_states"], ns, js)
             tau = (math.nan, 1.0) if k == 2 else (0.1 * k, -0.1 * k)
-            bag.write(h["/robot1/wheel_torque_cmd"], ns, wire.encode_torque_command(ns, *tau))
+            eta = (3.0 + k, 4.0 + k) if k % 2 == 0 else None
+            cmd = wire.encode_torque_command(ns, *tau, (math.nan, 1.0) if k == 10 else eta)
+            if k == 11:
+                msg = conv.torque_command(ns, *tau)
+                msg.velocity = [1.0, 2.0, 3.0]
+                cmd = conv.serialize(msg)
+            bag.write(h["/robot1/wheel_torque_cmd"], ns, cmd)
             bag.write(h["/robot2/ground_truth"], ns,
                       wire.encode_odometry(ns, "robot2/base_link", pose(k, -1.0)))
             bag.write(h["/robot2/reference"], ns + 3 * MS,
@@ -149,10 +158,21 @@ def test_indexed_read_run_equals_records_on_odd_messages(tmp_path: Path) -> None
     assert r1.torque is not None and np.isnan(r1.torque[row[2]]).all()
     assert r1.wheel_speed is not None
     np.testing.assert_array_equal(r1.wheel_speed[row[10]], [11.0, 12.0])  # mapped by name
+    assert r1.speed_ref is not None and r1.speed_ref.shape == (12, 2)
+    for k in range(12):
+        if k % 2 == 0 and k not in (2, 10):
+            np.testing.assert_array_equal(r1.speed_ref[row[k]], [3.0 + k, 4.0 + k])
+        else:  # torques NaN (2), velocity NaN (10), three values (11), none (odd)
+            assert np.isnan(r1.speed_ref[row[k]]).all(), k
+    np.testing.assert_array_equal(r1.torque[row[10]], [1.0, -1.0])  # the torques stay
+    np.testing.assert_array_equal(r1.torque[row[11]], [0.1 * 11, -0.1 * 11])
+    assert r1.yaw_rate[row[0]] == pose(0).omega and np.isnan(r1.yaw_rate[row[3]])
+    assert (r1.yaw_rate_d == slot(0).omega).all()
     r2 = run.robots["robot2"]  # paired with the latest reference before, moved forward
     assert r2.stamp_ns.tolist() == [k * 10 * MS for k in range(1, 12)]
     np.testing.assert_allclose(r2.xd[0], slot(0).x + slot(0).vx * 0.007)
-    assert r2.torque is None and r2.wheel_speed is None
+    assert (r2.yaw_rate_d == slot(0).omega).all()  # the reference's, also when moved forward
+    assert r2.torque is None and r2.wheel_speed is None and r2.speed_ref is None
 
 
 def test_indexed_read_run_on_split_zstd_bag_and_single_file(tmp_path: Path) -> None:
@@ -175,6 +195,9 @@ def test_indexed_read_run_equals_records_on_simulated_bag(tmp_path: Path, scenar
     run = both_ways(tmp_path / "bag")
     assert run.names == ["robot1", "robot2", "robot3"]
     assert run.robots["robot1"].stamp_ns.size == 101
+    for r in run.robots.values():  # the controller's eta_d, on every row
+        assert r.speed_ref is not None and np.isfinite(r.speed_ref).all()
+        assert np.isfinite(r.yaw_rate).all() and np.isfinite(r.yaw_rate_d).all()
 
 
 def test_unusable_index_falls_back_to_records(tmp_path: Path) -> None:
