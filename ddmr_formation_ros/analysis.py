@@ -31,10 +31,16 @@ def metrics_from_bag(path: str | Path) -> Metrics:
 
 
 def metrics_from_run(run: RunData) -> Metrics:
-    """Per-robot tracking metrics and the formation's edge errors of a run read from a bag."""
+    """Per-robot tracking metrics (with the effort and smoothness figures: commanded torques,
+    yaw rate against the slot's, measured wheel speeds against the controller's eta_d) and the
+    formation's edge errors of a run read from a bag."""
     robots = {}
     for name, r in run.robots.items():
-        robots[name] = robot_metrics(r.t, r.x, r.y, r.yaw, r.xd, r.yd, r.thetad)
+        robots[name] = robot_metrics(
+            r.t, r.x, r.y, r.yaw, r.xd, r.yd, r.thetad,
+            torque=r.torque, yaw_rate=r.yaw_rate, yaw_rate_d=r.yaw_rate_d,
+            wheel_speed=r.wheel_speed, speed_ref=r.speed_ref,
+        )
     edges = []
     if len(run.robots) > 1:
         edges = edge_metrics(*_positions(run))

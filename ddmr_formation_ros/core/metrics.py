@@ -277,11 +277,31 @@ def edge_metrics(
     ]
 
 
-def format_table(m: Metrics) -> str:
-    """A plain-text table: one row per robot, then the formation's edge errors.
+EFFORT_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("torque_rms", "torque RMS (N m)"),
+    ("torque_change_rms", "d torque RMS (N m)"),
+    ("yaw_rate_error_std", "std w-w_d (rad/s)"),
+    ("yaw_rate_error_max", "max |w-w_d| (rad/s)"),
+    ("wheel_speed_error_rms", "RMS eta-eta_d (rad/s)"),
+    ("rms_heading_error", "RMS heading (rad)"),
+    ("min_wheel_speed", "min eta (rad/s)"),
+)
+"""The effort block of :func:`format_table` and of REPORT.md: (RobotMetrics field, header
+with unit). All but the heading error count from SMOOTH_AFTER on (see EFFORT_FIELDS); the
+heading error is the whole run's."""
 
-    The last two columns are mse_x_settled, mse_y_settled (after SETTLED_AFTER s; '-' when the
-    run is shorter).
+
+def format_value(value: float | None) -> str:
+    """A figure as the tables print it: 4 significant digits, '-' when missing or NaN."""
+    return "-" if value is None or not math.isfinite(value) else f"{value:.4g}"
+
+
+def format_table(m: Metrics) -> str:
+    """A plain-text table: one row per robot, a second block per robot with the effort and
+    smoothness figures (EFFORT_COLUMNS), then the formation's edge errors.
+
+    The last two columns of the first block are mse_x_settled, mse_y_settled (after
+    SETTLED_AFTER s; '-' when the run is shorter); '-' in the effort block: not in the bag.
     """
     after = f">{SETTLED_AFTER:g}s"
     head = (f"{'robot':<10} {'MSE e_x (m^2)':>14} {'MSE e_y (m^2)':>14} {'RMSE (m)':>11} "
@@ -296,6 +316,12 @@ def format_table(m: Metrics) -> str:
             f"{name:<10} {r.mse_x:>14.4e} {r.mse_y:>14.4e} {r.rmse:>11.3e} "
             f"{r.max_abs_error:>11.3e} {settle:>12} {late[0]} {late[1]}"
         )
+    lines += ["", f"effort (after {SMOOTH_AFTER:g} s)"]
+    head = " ".join([f"{'robot':<10}"] + [label for _, label in EFFORT_COLUMNS])
+    lines += [head, "-" * len(head)]
+    for name, r in m.robots.items():
+        cells = [f"{format_value(getattr(r, key)):>{len(label)}}" for key, label in EFFORT_COLUMNS]
+        lines.append(" ".join([f"{name:<10}", *cells]))
     if m.edges:
         lines.append("")
         lines.append(f"{'edge':<20} {'RMS error (m)':>14} {'max error (m)':>14}")
@@ -315,6 +341,13 @@ COMPARED: tuple[tuple[str, str], ...] = (
     ("settling_time", "settling (s)"),
     ("rms_heading_error", "RMS heading (rad)"),
     ("max_heading_error", "max heading (rad)"),
+    ("torque_rms", "torque RMS (N m)"),
+    ("torque_change_rms", "d torque RMS (N m)"),
+    ("torque_flip_fraction", "torque flips"),
+    ("yaw_rate_error_std", "std w-w_d (rad/s)"),
+    ("yaw_rate_error_max", "max w-w_d (rad/s)"),
+    ("wheel_speed_error_rms", "eta-eta_d (rad/s)"),
+    ("min_wheel_speed", "min eta (rad/s)"),
 )
 """Per-robot figures a comparison shows: (RobotMetrics field, label with unit)."""
 

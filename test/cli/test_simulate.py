@@ -24,6 +24,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from ddmr_formation_ros.core.metrics import EFFORT_COLUMNS, format_value
+
 CLI = str(Path(sys.executable).with_name("ddmr-formation"))
 SCENARIOS = ("circle", "circle_disturbed", "eight", "eight_disturbed")
 DURATION = 2.0
@@ -108,13 +110,21 @@ def read_raw(bag: Path) -> list[tuple[str, int, bytes]]:
 
 
 def parse_table(stdout: str) -> dict[str, list[str]]:
-    """Rows of the printed metrics table: robot or edge name -> its cells."""
-    rows = {}
+    """Rows of the printed metrics table: robot or edge name -> its cells (a robot's first
+    row: its tracking figures; see :func:`parse_effort` for the second)."""
+    rows: dict[str, list[str]] = {}
     for line in stdout.splitlines():
         cells = line.split()
         if cells and (cells[0] in ROBOTS or re.fullmatch(r"robot\d-robot\d|formation", cells[0])):
-            rows[cells[0]] = cells[1:]
+            rows.setdefault(cells[0], cells[1:])
     return rows
+
+
+def parse_effort(stdout: str) -> dict[str, list[str]]:
+    """Rows of the table's effort block: robot -> its cells."""
+    block = stdout.split("\neffort (after ", 1)[1].split("\n\n", 1)[0]
+    return {cells[0]: cells[1:] for line in block.splitlines()
+            if (cells := line.split()) and cells[0] in ROBOTS}
 
 
 def close(text: str, value: float, digits: int) -> bool:
@@ -247,6 +257,12 @@ def test_metrics_json_equals_the_table(
             assert settle == "never"
         else:
             assert close(settle, m["settling_time"], 2)
+    effort = parse_effort(runs[scenario].stdout)
+    for robot in ROBOTS:
+        m = doc["robots"][robot]
+        for cell, (key, _) in zip(effort[robot], EFFORT_COLUMNS, strict=True):
+            assert cell == format_value(m[key]), (robot, key, cell, m[key])
+            assert m[key] is not None, (robot, key)  # simulate records all they need
     edges = {f"{e['a']}-{e['b']}": e for e in doc["formation"]["edges"]}
     for name, edge in edges.items():
         rms, worst = rows[name]
