@@ -14,11 +14,12 @@ namespace with ``/<robot>/ground_truth`` and ``/<robot>/reference``) :func:`plot
   mean thick, so measurement noise does not hide a bias; the same layout serves torques.png,
   the wheel-speed differences and the edge-length errors;
 * ``wheel_speeds.png``: per robot the measured wheel speeds [right, left] (joint_states, rad/s)
-  against the *slot's ideal wheel speeds* eta_slot = [(v + b w)/r, (v - b w)/r], with v the
-  slot's speed along its heading and w its heading rate (from the reference). The controller's
-  own wheel-speed reference eta_d also holds the outer loop's feedback and is not published;
-  eta_slot is what eta_d becomes when the robot sits on its slot. Right column: measured minus
-  eta_slot after the start transient;
+  against the controller's own wheel-speed reference eta_d (wheel_torque_cmd velocity), the
+  speed reference the torques track (the paper's speed-reference figure). A bag whose commands
+  carry no eta_d (older controllers) shows instead the *slot's ideal wheel speeds* eta_slot =
+  [(v + b w)/r, (v - b w)/r], with v the slot's speed along its heading and w its heading rate
+  (from the reference): what eta_d becomes when the robot sits on its slot. Right column:
+  measured minus the reference after the start transient;
 * ``torques.png``: commanded wheel torques [right, left] (wheel_torque_cmd, N m) per robot:
   the start transient and the rest of the run;
 * ``formation.png``: every inter-robot distance (m) against its desired length (the distance
@@ -122,6 +123,8 @@ class RobotSeries:
         xd, yd, thetad: the slot's desired pose (m, m, rad).
         torque: commanded torques [right, left] (N m), shape (N, 2); None if not recorded.
         wheel_speed: measured wheel speeds [right, left] (rad/s), shape (N, 2); None if absent.
+        speed_ref: the controller's wheel-speed reference eta_d [right, left] (rad/s), shape
+            (N, 2), NaN where a command carries none; None without wheel_torque_cmd.
         slot_speed: the slot's speed along its heading v (m/s) and heading rate w (rad/s),
             shape (N, 2), from the reference (NaN where no reference decodes).
         twist: ground-truth body twist [v (m/s), omega (rad/s)], shape (N, 2) (NaN if missing).
@@ -137,8 +140,14 @@ class RobotSeries:
     thetad: FloatArray
     torque: FloatArray | None
     wheel_speed: FloatArray | None
+    speed_ref: FloatArray | None
     slot_speed: FloatArray
     twist: FloatArray
+
+    @property
+    def has_speed_ref(self) -> bool:
+        """Whether the commands carry the controller's eta_d (at some sample)."""
+        return self.speed_ref is not None and bool(np.isfinite(self.speed_ref).any())
 
     @property
     def ex(self) -> FloatArray:
@@ -165,8 +174,9 @@ class PlotData:
         scenario: scenario name for the titles.
         t0_ns: stamp (ns) of the first sample; every ``t`` counts from it.
         robots: per robot, in the bag's (sorted) order.
-        wheel_radius, half_axle: r and b (m) used for the slot's ideal wheel speeds.
-        geometry_source: where r and b come from (said in wheel_speeds.png).
+        wheel_radius, half_axle: r and b (m) used for the slot's ideal wheel speeds (shown only
+            for robots whose commands carry no eta_d).
+        geometry_source: where r and b come from (said in wheel_speeds.png when used).
     """
 
     path: Path
@@ -325,6 +335,7 @@ def _series(run: RobotRun, t0_ns: int, refs: dict, twists: dict) -> RobotSeries:
         thetad=run.thetad,
         torque=run.torque,
         wheel_speed=run.wheel_speed,
+        speed_ref=run.speed_ref,
         slot_speed=_slot_speed(run.stamp_ns, run.thetad, refs),
         twist=_at(twists, run.stamp_ns),
     )
@@ -707,46 +718,65 @@ def figure_tracking_errors(data: PlotData, split: Split) -> Figure:
     return fig
 
 
+def _speed_reference(data: PlotData, r: RobotSeries) -> tuple[FloatArray, str]:
+    """The wheel speeds [right, left] (rad/s, shape (N, 2)) a robot's measured ones are drawn
+    against, and their name: the controller's eta_d when its commands carry it, else the
+    slot's ideal eta_slot = [(v + b w)/r, (v - b w)/r]."""
+    if r.has_speed_ref:
+        assert r.speed_ref is not None
+        return r.speed_ref, "η_d"
+    rb, b = data.wheel_radius, data.half_axle
+    v, w = r.slot_speed[:, 0], r.slot_speed[:, 1]
+    return np.column_stack([(v + b * w) / rb, (v - b * w) / rb]), "slot ideal"
+
+
 def figure_wheel_speeds(data: PlotData, split: Split) -> Figure:
-    """wheel_speeds.png: measured wheel speeds against the slot's ideal wheel speeds (rad/s)."""
+    """wheel_speeds.png: measured wheel speeds against the controller's reference eta_d
+    (rad/s), or against the slot's ideal wheel speeds for a robot without eta_d."""
     n = len(data.robots)
     fig = _new_figure(max(FIGSIZE[1], 2.1 * n + 1.0))
     if all(r.wheel_speed is None for r in data.robots):
         _no_data(fig, "no /<robot>/joint_states in this bag: no measured wheel speeds")
         fig.suptitle(_title(data, "wheel speeds"))
         return fig
-    axes = _columns(fig, n, "measured (solid) and slot ideal (dashed)")
+    with_eta = [r.has_speed_ref for r in data.robots]
+    reference = "η_d" if all(with_eta) else "slot ideal" if not any(with_eta) else "reference"
+    axes = _columns(fig, n, f"measured (solid) and {reference} (dashed)")
     zoom = _Zoom(split, data.duration)
-    rb, b = data.wheel_radius, data.half_axle
     wheel_colors = ("tab:blue", "tab:orange")
-    ideal_colors = ("navy", "saddlebrown")
+    ref_colors = ("navy", "saddlebrown")
     for i, r in enumerate(data.robots):
         ax, dax = axes[i]
-        v, w = r.slot_speed[:, 0], r.slot_speed[:, 1]
-        ideal = np.column_stack([(v + b * w) / rb, (v - b * w) / rb])
+        ref, name = _speed_reference(data, r)
         for j, wheel in enumerate(("right", "left")):
             if r.wheel_speed is not None:
                 ax.plot(r.t, r.wheel_speed[:, j], "-", color=wheel_colors[j], lw=2.2, alpha=0.6,
                         label=f"{wheel} measured")
-                zoom.plot((None, dax), r.t, r.wheel_speed[:, j] - ideal[:, j],
-                          color=wheel_colors[j], label=f"{wheel} measured − ideal")
-            ax.plot(r.t, ideal[:, j], "--", color=ideal_colors[j], lw=1.0,
-                    label=f"{wheel} slot ideal")
+                zoom.plot((None, dax), r.t, r.wheel_speed[:, j] - ref[:, j],
+                          color=wheel_colors[j], label=f"{wheel} measured − {name}")
+            ax.plot(r.t, ref[:, j], "--", color=ref_colors[j], lw=1.0, label=f"{wheel} {name}")
         ax.set_ylabel(f"{r.name}\nwheel speed (rad/s)")
-        dax.set_ylabel("measured − ideal (rad/s)")
+        dax.set_ylabel(f"measured − {name} (rad/s)")
         if r.wheel_speed is None:
             dax.text(0.5, 0.5, "not recorded", ha="center", transform=dax.transAxes)
         _sci(dax)
         dax.axhline(0.0, color="0.5", lw=0.6)
     zoom.finish(_right_title(axes),
-                f"measured − slot ideal, {split.transient:.2f} – {data.duration:.1f} s")
+                f"measured − {reference}, {split.transient:.2f} – {data.duration:.1f} s")
     _robot_legend(fig, axes[0, 0])
-    fig.suptitle(
-        _title(data, "measured wheel speeds (joint_states) vs the slot's ideal wheel speeds "
-               "η_slot = [(v + b ω)/r, (v − b ω)/r]")
-        + f"\nv, ω: the slot's speed and heading rate (reference); {data.geometry_source}",
-        fontsize=10,
-    )
+    eta_d = "the controller's wheel-speed reference η_d (wheel_torque_cmd velocity)"
+    slot = "the slot's ideal wheel speeds η_slot = [(v + b ω)/r, (v − b ω)/r]"
+    if all(with_eta):
+        title, note = f"measured wheel speeds (joint_states) vs {eta_d}", ""
+    else:
+        which = "" if not any(with_eta) else (
+            " (robots without η_d: "
+            + ", ".join(r.name for r, e in zip(data.robots, with_eta, strict=True) if not e)
+            + ")")
+        title = f"measured wheel speeds (joint_states) vs {eta_d if any(with_eta) else slot}"
+        note = (f"\n{slot if any(with_eta) else 'no η_d in the commands'}{which}; v, ω: the "
+                f"slot's speed and heading rate (reference); {data.geometry_source}")
+    fig.suptitle(_title(data, title) + note, fontsize=10)
     return fig
 
 

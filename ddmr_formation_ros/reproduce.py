@@ -53,7 +53,7 @@ from pathlib import Path
 from typing import Any
 
 from .analysis import PushFigures
-from .core.metrics import Metrics, RobotMetrics
+from .core.metrics import EFFORT_COLUMNS, SMOOTH_AFTER, Metrics, RobotMetrics, format_value
 from .settings import SPECS, Settings, check_type, config_dir, load_settings
 
 __all__ = [
@@ -624,6 +624,27 @@ def _formation_table(outcomes: Sequence[Outcome]) -> list[str]:
     return _table(["scenario", "RMS edge-length error (m)", "max edge-length error (m)"], rows)
 
 
+def _effort_table(outcome: Outcome) -> list[str]:
+    """One scenario's effort and smoothness figures, a row per robot (EFFORT_COLUMNS)."""
+    head = ["robot", *(label for _, label in EFFORT_COLUMNS)]
+    rows = [[f"{_role(i)} ({n})", *(format_value(getattr(m, key)) for key, _ in EFFORT_COLUMNS)]
+            for i, n, m in _robots(outcome)]
+    return _table(head, rows)
+
+
+def _effort_section(outcomes: Sequence[Outcome]) -> list[str]:
+    """Per scenario the effort table beside the MSE table's rows."""
+    lines = [f"From the same bags, over the samples at least {SMOOTH_AFTER:g} s after the start "
+             "(the RMS heading error over the whole run): commanded wheel torques "
+             "(wheel_torque_cmd) and their step-to-step change, the true yaw rate w against the "
+             "slot's w_d, the measured wheel speeds eta (joint_states) against the controller's "
+             "own reference eta_d (wheel_torque_cmd velocity), the smallest measured wheel "
+             "speed; '-' where the bag lacks what a figure needs.", ""]
+    for o in outcomes:
+        lines += [f"`{o.plan.name}`:", "", *_effort_table(o), ""]
+    return lines
+
+
 def _metrics_table(outcome: Outcome) -> list[str]:
     head = ["robot", "MSE e_x (m²)", "MSE e_y (m²)", "RMSE (m)", "max abs e (m)",
             "settling (s)"]
@@ -787,6 +808,9 @@ def render_report(outcomes: Sequence[Outcome], options: Options, version: str) -
         lines += ["", f"The settled columns are the MSEs {window} (RobotMetrics.mse_x_settled, "
                       "mse_y_settled; '-' when the run is shorter); the targets apply to the "
                       "whole-run MSEs, as in the paper."]
+    if outcomes:
+        lines += ["", "## Effort and smoothness per robot and scenario", ""]
+        lines += _effort_section(main + push + n_robot + other)[:-1]
     lines += ["", "## Formation shape", ""]
     lines += _formation_table(outcomes)
     lines += ["", "## The paper's scenarios", ""]

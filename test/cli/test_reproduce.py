@@ -101,6 +101,13 @@ def test_report_has_every_row_and_no_run_specific_text(two_runs: tuple[Path, Pat
             assert all(v >= 0 for v in mse)
             assert cells[met] in ("yes", "no")
         assert f"config/{s}.yaml" in report
+        effort = report.split("## Effort and smoothness per robot and scenario", 1)[1]
+        effort = effort.split(f"`{s}`:\n\n", 1)[1].split("\n\n", 1)[0].splitlines()
+        assert effort[0].startswith("| robot | torque RMS (N m) |"), effort[0]
+        assert [line.split("|")[1].strip() for line in effort[2:]] == [
+            "R_L (robot1)", "R_F1 (robot2)", "R_F2 (robot3)"]
+        for line in effort[2:]:  # torque RMS from the last sample (t = 1 s) on: a number
+            assert float(line.split("|")[2]) > 0, line
         for f in FIGURES:
             assert f"](figures/{s}/{f})" in report
     for paper in ("4.5152e-10", "3.3945e-10", "1.0e-05", "1.1e-05", "4.5e-10", "1.0e-06"):
