@@ -116,6 +116,15 @@ def plant_messages(stamp: int, robot: str, sample: RobotSample) -> list[tuple[st
     ]
 
 
+def reference_messages(stamp: int, robots: Sequence[str], refs: Sequence[SlotReference]
+                       ) -> list[tuple[str, bytes]]:
+    """Every robot's serialized reference for ``stamp`` (ns)."""
+    return [
+        (robot_topic(r, REFERENCE), wire.encode_reference(stamp, conv.base_link(r), ref))
+        for r, ref in zip(robots, refs, strict=True)
+    ]
+
+
 def planner_messages(
     stamp: int,
     robots: Sequence[str],
@@ -126,10 +135,7 @@ def planner_messages(
 ) -> list[tuple[str, bytes]]:
     """Rule 2: serialized /clock, every robot's reference and the /formation/ topics for t_k."""
     out = [(CLOCK_TOPIC, wire.encode_clock(stamp))]
-    out += [
-        (robot_topic(r, REFERENCE), wire.encode_reference(stamp, conv.base_link(r), ref))
-        for r, ref in zip(robots, refs, strict=True)
-    ]
+    out += reference_messages(stamp, robots, refs)
     st = structure
     speed = math.hypot(st.vx, st.vy)
     pose = Pose2D(st.x, st.y, st.psi, speed, st.psi_dot)
@@ -149,6 +155,12 @@ def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, bytes]:
     return TORQUE_CMD, wire.encode_torque_command(
         stamp, cmd.tau_r, cmd.tau_l, (cmd.eta_d_r, cmd.eta_d_l)
     )
+
+
+def stop_message(stamp: int) -> tuple[str, bytes]:
+    """A real-time controller's safe stop: zero torque and an empty velocity (it tracks no
+    wheel-speed reference), which tells the planner it is not yet, or no longer, tracking."""
+    return TORQUE_CMD, wire.encode_torque_command(stamp, 0.0, 0.0)
 
 
 LOCKSTEP_QOS = QoSProfile(

@@ -40,9 +40,10 @@ class ControllerGains:
     (spectral radius 0.765); the team stays stable with the controller's mass and inertia off
     by -20 % to +25 %. They have no margin for delay: with every command one period late the
     radius is 1.40. Real-time mode, where a command may act up to a period late, therefore
-    uses its own delay-tolerant set (``controller.realtime.*``: K = 20, kp = 600, kd = 37.5;
-    z = 0.794 +- 0.098j and 0.769, radius 0.80, 0.85 with a sustained one-period delay, stable
-    with the delay and +-20 % model error).
+    uses its own delay-tolerant set (``controller.realtime.*``: K = 20, kp = 900, kd = 30),
+    stable with a sustained one-period delay and +-20 % model error, as are its neighbours
+    in the tuning grid. No set does both: every delay-tolerant set of the grid leaves the
+    undisturbed start from rest at 9e-9 m^2 or more, 20x the lockstep target (``tuning``).
 
     Attributes:
         control_point: l, distance of P ahead of A (m), > 0.

@@ -211,8 +211,7 @@ class CtcControllerNode(FormationNode):
                 "commanding zero torque"
             )
             self.stopped = True
-        _, out = proto.controller_message(stamp, ControlOutput(0.0, 0.0, 0.0, 0.0))
-        self.pub.publish(out)
+        self.pub.publish(proto.stop_message(stamp)[1])
 
 
 def main(args: list[str] | None = None) -> None:

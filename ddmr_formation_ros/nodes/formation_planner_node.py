@@ -3,6 +3,11 @@
 Lockstep: once it holds ground_truth stamped t_k from every robot, it publishes /clock = t_k,
 every robot's reference for t_k and the /formation/ topics, then advances the structure.
 It is the graph's time keeper: /clock carries the sim time.
+
+Real time: every period it moves the structure by the wall time elapsed. It starts only once
+every robot's controller tracks its slot (a wheel_torque_cmd carrying a wheel-speed
+reference): until then it publishes the slots at s = 0 at rest (VirtualStructure.hold), so
+the structure does not run ahead of robots whose first references DDS has not delivered yet.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from typing import Any
 
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import TimeReference
+from sensor_msgs.msg import JointState, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -56,6 +61,14 @@ class FormationPlannerNode(FormationNode):
                 lambda data, r=r: self.on_ground_truth(r, data), inputs, raw=True,
             )
         self.latest: dict[str, tuple[float, float]] = {}
+        self.tracking: set[str] = set()  # real time: robots whose controller tracks its slot
+        self.command_subs = [] if self.lockstep else [
+            self.create_subscription(
+                JointState, proto.robot_topic(r, proto.TORQUE_CMD),
+                lambda data, r=r: self.on_command(r, data), inputs, raw=True,
+            )
+            for r in self.robots
+        ]
         self.t0: float | None = None
         self.last_tick = 0.0
         self.warm_up()
@@ -102,11 +115,22 @@ class FormationPlannerNode(FormationNode):
             actual = [have[r] for r in self.robots]
             self.when_open(lambda: self.publish_step(stamp, actual))
 
+    def on_command(self, robot: str, data: bytes) -> None:
+        """Real time, before the start: a command with a wheel-speed reference means the
+        robot's controller has its reference and tracks it."""
+        try:
+            _, speed_ref = wire.decode_speed_reference(data)
+        except ValueError:
+            return  # the plant rejects (and reports) a bad command; here it only does not count
+        if speed_ref is not None:
+            self.tracking.add(robot)
+
     def realtime_tick(self) -> None:
         """Move the structure by the wall time elapsed and publish with the latest positions.
 
-        The structure's clock starts when every robot has reported once; references are
-        stamped with the ROS clock (system time).
+        The structure's clock starts when every robot has reported once and every controller
+        tracks its slot (held at rest until then); references are stamped with the ROS clock
+        (system time).
         """
         if not self.context.ok():  # being stopped: rclpy's SIGINT handler shut it down
             return
@@ -114,10 +138,21 @@ class FormationPlannerNode(FormationNode):
         if self.t0 is None:
             if len(self.latest) < len(self.robots) or not self.gate_open():
                 return
+            if len(self.tracking) < len(self.robots):
+                self.publish_hold(self.get_clock().now().nanoseconds)
+                return
+            for sub in self.command_subs:  # started: no longer needed
+                self.destroy_subscription(sub)
+            self.command_subs = []
             self.t0 = self.last_tick = now
         dt, self.last_tick = now - self.last_tick, now
         stamp = self.get_clock().now().nanoseconds
         self.publish_step(stamp, [self.latest[r] for r in self.robots], dt)
+
+    def publish_hold(self, stamp: int) -> None:
+        """Real time, before the start: every robot's slot at s = 0, at rest."""
+        for topic, msg in proto.reference_messages(stamp, self.robots, self.structure.hold()[1]):
+            self.pubs[topic].publish(msg)
 
     def publish_step(self, stamp: int, actual: list[tuple[float, float]],
                      dt: float | None = None) -> None:
