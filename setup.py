@@ -26,6 +26,7 @@ setup(
         "rosbags",
         "mcap",
         "mcap-ros2-support",
+        "foxglove-sdk",
     ],
     python_requires=">=3.11",
     zip_safe=True,
@@ -41,6 +42,7 @@ setup(
             "formation_planner_node = ddmr_formation_ros.nodes.formation_planner_node:main",
             "bag_recorder_node = ddmr_formation_ros.nodes.bag_recorder_node:main",
             "bag_player_node = ddmr_formation_ros.nodes.bag_player_node:main",
+            "view_node = ddmr_formation_ros.view.node:main",
         ],
     },
 )

@@ -18,7 +18,9 @@ EXIT_INTERRUPTED = 130
 
 # Further subcommands, one module each under cli/, each with ``register(subparsers)`` that adds
 # its parser and sets ``func`` (a function of the parsed args returning the exit status).
-_COMMAND_MODULES: tuple[str, ...] = ("plot", "play", "reindex", "bag_commands", "reproduce")
+_COMMAND_MODULES: tuple[str, ...] = (
+    "plot", "play", "reindex", "bag_commands", "reproduce", "view",
+)
 
 
 class CliError(Exception):
@@ -106,11 +108,13 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from ..launcher.graph import check_only, records_here
     from ..launcher.launch import launch
     from ..settings import load_settings
+    from .view import checked_address
 
     overrides = _overrides(args)
     if args.realtime:
         overrides["scenario.time_mode"] = "realtime"
     settings, params_file = load_settings(args.scenario, args.config, overrides)
+    view = None if args.view is None else str(checked_address(args.view, "--view"))
     bag = None if args.no_bag else Path(args.bag or _default_bag(settings.scenario.name))
     only = args.only or ()
     try:
@@ -126,7 +130,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     recorder = {f"bag.{name}": value for name, value in _bag_options(args).items()}
     result = launch(settings, params_file.resolve(), {**overrides, **recorder}, bag,
                     only,
-                    show_progress=not args.quiet, composed=args.composed)
+                    show_progress=not args.quiet, composed=args.composed, view=view)
     if result.code != 0:
         if bag is not None and bag.exists():
             print(f"bag (up to the failure): {bag}", file=sys.stderr)
@@ -201,6 +205,8 @@ def _add_bag_args(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
+    from .view import add_view_option
+
     parser = argparse.ArgumentParser(
         prog="ddmr-formation",
         description="Formation control of differential-drive robots as a ROS 2 graph.",
@@ -227,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "repeatable. Every host gives the same scenario, ROS_DOMAIN_ID and "
                         "--bag/--no-bag choice; see README 'Running across hosts'")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    add_view_option(p)
     _add_bag_args(p)
     p.set_defaults(func=cmd_launch)
 

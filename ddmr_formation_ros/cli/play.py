@@ -3,13 +3,16 @@
 Runs ``bag_player_node`` in this process (see ddmr_formation_ros.nodes.bag_player_node): the
 recorded bytes, timing (divided by ``--rate``) and QoS. Exit status 0 at the bag's end, 2 on bad
 input (one line on stderr: not a bag, a --topics name not in it, a rate <= 0, a malformed
---remap, ...), 130 when stopped with Ctrl-C.
+--remap, a bad --view address, ...), 130 when stopped with Ctrl-C. ``--view`` runs the live
+view (view_node) in a process beside the player, from before the first message to the end.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+
+from .view import add_view_option, checked_address
 
 _DEFAULT_CLOCK_HZ = 40.0  # as bag.player.DEFAULT_CLOCK_HZ, without importing it at start-up
 
@@ -34,7 +37,19 @@ def cmd_play(args: argparse.Namespace) -> int:
         wait_for_subscribers=args.wait_for_subscribers,
     )
     options.check()  # before ROS starts: bad input costs nothing
-    return run_player(options, args=[sys.argv[0] if sys.argv else "ddmr-formation"])
+    argv = [sys.argv[0] if sys.argv else "ddmr-formation"]
+    if args.view is None:
+        return run_player(options, args=argv)
+    from ..view.address import AddressError
+    from ..view.process import view_beside
+    from .main import CliError
+
+    address = checked_address(args.view, "--view")
+    try:
+        with view_beside(str(address)):
+            return run_player(options, args=argv)
+    except AddressError as exc:
+        raise CliError(f"--view {exc}") from None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -73,4 +88,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                    help="before playing, wait up to S seconds until every topic has a "
                    "subscriber (default 0: do not wait, like ros2 bag play)")
+    add_view_option(p)
     p.set_defaults(func=cmd_play)

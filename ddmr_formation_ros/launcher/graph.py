@@ -17,7 +17,10 @@ NODE_MODULES = {
     "bag_recorder_node": "ddmr_formation_ros.nodes.bag_recorder_node",
     "bag_player_node": "ddmr_formation_ros.nodes.bag_player_node",
     "formation_container": "ddmr_formation_ros.nodes.container",
+    "view_node": "ddmr_formation_ros.view.node",
 }
+HELPERS = ("bag_recorder_node", "view_node")
+"""Nodes that serve the graph and end only when stopped: the recorder and the live view."""
 
 RECORDER_PARAMS = ("bag.max_bag_size", "bag.max_bag_duration", "bag.chunk_size", "bag.compression")
 """Recorder options that ``launch`` passes to bag_recorder_node (``bag.path`` is its own)."""
@@ -60,6 +63,11 @@ def param_text(value: Any) -> str:
     return str(value)
 
 
+def view_spec(address: str) -> NodeSpec:
+    """The live view's process: ``view_node ADDRESS`` (``[[HOST:]PORT]``) in the root namespace."""
+    return NodeSpec("view_node", "", {}, (address,))
+
+
 def graph_parts(settings: Settings) -> tuple[str, ...]:
     """The parts ``--only`` selects from: ``planner``, ``recorder`` and every robot name."""
     return ("planner", "recorder", *settings.robots)
@@ -87,8 +95,9 @@ def graph_nodes(
     bag: Path | None,
     only: Sequence[str] = (),
     composed: bool = False,
+    view: str | None = None,
 ) -> list[NodeSpec]:
-    """The node processes of the graph, recorder first, plants last.
+    """The node processes of the graph, recorder (and view) first, plants last.
 
     ``only`` selects a subset for running the graph across hosts: robot names (their plant and
     controller), ``planner`` and ``recorder`` (:func:`graph_parts`, checked by
@@ -99,7 +108,9 @@ def graph_nodes(
     keeps its own, so it runs on the other core). Overrides named ``bag.*`` (the recorder's
     own parameters, :data:`RECORDER_PARAMS`: ``bag.max_bag_size`` bytes,
     ``bag.max_bag_duration`` s, ``bag.chunk_size`` bytes, ``bag.compression``) go to the
-    recorder only; the other nodes get the scenario's parameters.
+    recorder only; the other nodes get the scenario's parameters. ``view`` (an address,
+    ``[[HOST:]PORT]``) adds the live view, ``view_node``, which serves every topic to Foxglove
+    clients and, like the recorder, runs until the launcher stops it.
     """
     check_only(settings, only, bag is not None)
     want = set(only)
@@ -115,6 +126,8 @@ def graph_nodes(
                     raise ValueError(f"{name}: not a recorder parameter ({known})")
                 rec[name] = value
         out.append(NodeSpec("bag_recorder_node", "", rec))
+    if view is not None:
+        out.append(view_spec(view))
     if composed:
         parts = [p for p in ("planner", *settings.robots) if not want or p in want]
         if parts:

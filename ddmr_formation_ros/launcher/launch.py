@@ -24,7 +24,8 @@ from ..bag.writer import LOG_DIR_NAME, bag_directory
 from ..progress import Progress
 from ..ros_env import apply_ros_defaults
 from ..settings import Settings
-from .graph import graph_nodes
+from ..view.process import wait_ready
+from .graph import HELPERS, graph_nodes
 from .supervisor import Child, Supervisor
 
 EXIT_OK, EXIT_NODE_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -94,8 +95,12 @@ def launch(
     show_progress: bool = True,
     log_dir: Path | None = None,
     composed: bool = False,
+    view: str | None = None,
 ) -> LaunchResult:
     """Run the graph to the end of the scenario; returns how it ended (never leaves a process).
+
+    ``view`` (``[[HOST:]PORT]``) also runs the live view (``view_node``): started first and
+    waited for until it listens, stopped once the graph has ended, before the recorder.
 
     Node logs go to ``log_dir``, by default into the bag directory, ``<bag>/logs/`` (nothing
     is written outside the directory the user named), or ``runs/logs`` without a bag.
@@ -128,11 +133,14 @@ def launch(
     with ros_environment() as env:
         sup = Supervisor(log_dir, env, on_line)
         try:
-            specs = graph_nodes(settings, overrides, bag, only, composed)
+            specs = graph_nodes(settings, overrides, bag, only, composed, view)
             for spec in specs:
-                sup.start(spec, params_file)
-            workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
+                child = sup.start(spec, params_file)
+                if spec.executable == "view_node":
+                    wait_ready(child)  # if it failed, the loop below names it
+            workers = [c for c in sup.children if c.spec.executable not in HELPERS]
             recorders = [c for c in sup.children if c.spec.executable == "bag_recorder_node"]
+            viewers = [c for c in sup.children if c.spec.executable == "view_node"]
             # Lockstep: every worker ends by itself. Real time: the process of the planner
             # (the time keeper) ends the run; the others are then stopped with SIGINT.
             realtime = settings.scenario.time_mode == "realtime"
@@ -161,9 +169,10 @@ def launch(
                         print(f"launch: node {c.spec.label} is stopped (SIGSTOP): it did not "
                               "run since", file=sys.stderr, flush=True)
                 print("launch: stopping the other nodes", file=sys.stderr, flush=True)
-                sup.stop([c for c in workers if c is not failed])
+                sup.stop([c for c in workers + viewers if c is not failed])
                 sup.stop(recorders, grace=10.0)
                 return result(EXIT_NODE_FAILED, reason)
+            sup.stop(viewers)
             sup.stop(recorders, grace=30.0)
             bad = [c for c in recorders if c.returncode != 0]
             if bad:
@@ -173,7 +182,7 @@ def launch(
             return result(EXIT_OK)
         except _Interrupted:
             progress.done()
-            workers = [c for c in sup.children if c.spec.executable != "bag_recorder_node"]
+            workers = [c for c in sup.children if c.spec.executable not in HELPERS]
             if _ends_when_stopped(settings, workers):
                 sup.stop(workers)
                 sup.stop([c for c in sup.children if c not in workers], grace=30.0)
