@@ -13,6 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from .errors import CliError
+
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
@@ -21,10 +23,6 @@ EXIT_INTERRUPTED = 130
 _COMMAND_MODULES: tuple[str, ...] = (
     "plot", "play", "reindex", "bag_commands", "reproduce", "view",
 )
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit status 2."""
 
 
 def _prepare_environment() -> None:

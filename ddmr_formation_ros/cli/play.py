@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .errors import CliError
 from .view import add_view_option, checked_address
 
 _DEFAULT_CLOCK_HZ = 40.0  # as bag.player.DEFAULT_CLOCK_HZ, without importing it at start-up
@@ -42,7 +43,6 @@ def cmd_play(args: argparse.Namespace) -> int:
         return run_player(options, args=argv)
     from ..view.address import AddressError
     from ..view.process import view_beside
-    from .main import CliError
 
     address = checked_address(args.view, "--view")
     try:

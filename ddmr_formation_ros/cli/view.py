@@ -10,13 +10,13 @@ from __future__ import annotations
 import argparse
 
 from ..view.address import DEFAULT_HOST, DEFAULT_PORT, AddressError, ViewAddress, parse_address
+from .errors import CliError
 
 _DEFAULT = f"{DEFAULT_HOST}:{DEFAULT_PORT}"
 
 
 def checked_address(text: str | None, label: str) -> ViewAddress:
     """The parsed address; a CliError (one line, exit 2) naming ``label`` if it is bad."""
-    from .main import CliError
 
     try:
         return parse_address(text)
@@ -35,7 +35,6 @@ def add_view_option(p: argparse.ArgumentParser) -> None:
 def cmd_view(args: argparse.Namespace) -> int:
     """Run ``view``; return the exit status (a bad or busy address: CliError, exit 2)."""
     from ..view.node import run_view
-    from .main import CliError
 
     address = checked_address(args.address, "address")
     try:
