@@ -20,7 +20,6 @@ sets marked); the README's tuning section is made from them.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import itertools
@@ -237,14 +236,6 @@ def plot_tradeoff(rows: Sequence[dict[str, float | bool]], path: Path,
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``ddmr-formation tune``: run the study and write tuning.csv and tuning.png."""
-    p = argparse.ArgumentParser(prog="ddmr-formation tune", description=__doc__)
-    p.add_argument("--out", required=True, help="directory for tuning.csv and tuning.png")
-    args = p.parse_args(argv)
-    return run(Path(args.out))
 
 
 def run(out: Path, grid: dict[str, Sequence[float]] = GRID, show_progress: bool = True) -> int:

@@ -181,10 +181,13 @@ class CtcControllerNode(FormationNode):
             self.get_logger().info("inputs are back: control resumes")
             self.stopped = False
             self.controller.reset()
-        # The reference was computed at its own stamp, up to a period before the measurement:
-        # bring it to the measurement's time (both stamps are the ROS clock).
+        # The reference was computed at its own stamp, a period or so before the measurement
+        # (more when the planner's tick was late): bring it to the measurement's time (both
+        # stamps are the ROS clock). Second order in the lag is accurate for as long as an
+        # input may be old (graph.input_timeout); a slot left behind would make the robot brake
+        # for the planner's lateness (a torque kick at every late planner tick).
         lag = (self.stamps[proto.ODOM] - self.stamps[proto.REFERENCE]) * 1e-9
-        if 0.0 < lag <= 2.0 * self.settings.scenario.control_period:
+        if 0.0 < lag <= self.settings.graph.input_timeout:
             have[proto.REFERENCE] = have[proto.REFERENCE].advanced(lag)
         cmd = self.control(have)
         if not finite(cmd.tau_r, cmd.tau_l):
