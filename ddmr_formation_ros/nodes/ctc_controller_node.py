@@ -63,6 +63,7 @@ class CtcControllerNode(FormationNode):
         self.stamps: dict[str, int] = {}  # real time: each input's latest stamp (ns)
         self.acted: int | None = None  # real time: the plant stamp last acted on (ns)
         self.stopped = False
+        self.tracked = False  # real time: has it ever had every input (else: still starting)
         if self.lockstep:
             self.waiting(self.describe_missing)
         else:
@@ -178,9 +179,11 @@ class CtcControllerNode(FormationNode):
             self.safe_stop(self.get_clock().now().nanoseconds)  # computed from no input: now
             return
         if self.stopped:
-            self.get_logger().info("inputs are back: control resumes")
+            self.get_logger().info("inputs are back: control resumes" if self.tracked
+                                   else "every input is in: control starts")
             self.stopped = False
             self.controller.reset()
+        self.tracked = True
         # The reference was computed at its own stamp, a period or so before the measurement
         # (more when the planner's tick was late): bring it to the measurement's time (both
         # stamps are the ROS clock). Second order in the lag is accurate for as long as an
@@ -209,10 +212,13 @@ class CtcControllerNode(FormationNode):
             ages = {n: time.monotonic() - t for n, (t, _) in self.latest.items()}
             missing = [n for n in self.input_names if n not in ages or
                        ages[n] > self.settings.graph.input_timeout]
-            self.get_logger().warning(
-                f"stale inputs {missing} (older than {self.settings.graph.input_timeout:g} s): "
-                "commanding zero torque"
-            )
+            if self.tracked:
+                self.get_logger().warning(
+                    f"stale inputs {missing} (older than {self.settings.graph.input_timeout:g} "
+                    "s): commanding zero torque"
+                )
+            else:  # the start: the first reference is on its way
+                self.get_logger().info(f"waiting for {missing}: zero torque until they come")
             self.stopped = True
         self.pub.publish(proto.stop_message(stamp)[1])
 
