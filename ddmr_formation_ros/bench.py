@@ -29,13 +29,8 @@ from .simulate import simulate
 
 def expected_messages(settings: Settings) -> int:
     """How many messages a complete lockstep run records (every topic, every step)."""
-    steps = settings.scenario.steps + 1
-    clock = protocol.StepClock.from_periods(
-        settings.scenario.control_period, settings.scenario.marker_period
-    )
-    per_step = len(protocol.all_topics(settings.robots)) - 1  # markers counted apart
-    markers = sum(1 for k in range(steps) if clock.markers_due(k))
-    return steps * per_step + markers
+    clock = protocol.StepClock.of(settings.scenario)
+    return sum(protocol.topic_counts(settings.robots, clock, settings.scenario.steps).values())
 
 
 def _offline_numerics(settings: Settings) -> float:

@@ -1,7 +1,8 @@
 """The one mapping between core values and ROS 2 messages.
 
 Nodes, the offline simulation and the bag tools all build and read messages through this
-module, so that every field is mapped exactly once (shared/INTERFACES.md, Topics).
+module (the markers: :mod:`ddmr_formation_ros.markers`), so that every field is mapped
+exactly once (shared/INTERFACES.md, Topics).
 
 Conventions:
 
@@ -23,13 +24,11 @@ from collections.abc import Sequence
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
-from visualization_msgs.msg import Marker, MarkerArray
 
 from ddmr_formation_ros import wire
 from ddmr_formation_ros.core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
@@ -50,7 +49,6 @@ __all__ = [
     "WORLD_FRAME",
     "base_link",
     "clock",
-    "formation_markers",
     "formation_progress",
     "formation_state",
     "joint_state",
@@ -138,7 +136,8 @@ def odometry(stamp_ns: int, robot: str, pose: Pose2D) -> Odometry:
 
     Pose of the axle midpoint in frame ``world`` (z = 0, orientation = yaw about z); twist in
     the child frame ``<robot>/base_link``: ``linear.x`` = v (m/s), ``angular.z`` = omega (rad/s).
-    Covariances stay zero. (The field mapping lives in :mod:`ddmr_formation_ros.wire`.)
+    Covariances zero, as the ground truth has them (the odom's: ``protocol.odom_covariance``).
+    (The field mapping lives in :mod:`ddmr_formation_ros.wire`.)
     """
     return deserialize_message(wire.encode_odometry(stamp_ns, base_link(robot), pose), Odometry)
 
@@ -359,47 +358,3 @@ def formation_progress(stamp_ns: int, s: float) -> TimeReference:
     """
     data = wire.encode_time_reference(stamp_ns, round(s * _NS_PER_S), "virtual_structure")
     return deserialize_message(data, TimeReference)
-
-
-def _line_strip(
-    stamp_ns: int,
-    ns: str,
-    marker_id: int,
-    points: Sequence[tuple[float, float]],
-    rgba: tuple[float, float, float, float],
-) -> Marker:
-    """Return a closed LINE_STRIP marker through ``points`` (m, frame world)."""
-    marker = Marker()
-    header = marker.header
-    _set_stamp(header.stamp, stamp_ns)
-    header.frame_id = WORLD_FRAME
-    marker.ns = ns
-    marker.id = marker_id
-    marker.type = Marker.LINE_STRIP
-    marker.action = Marker.ADD
-    marker.pose.orientation.w = 1.0
-    marker.scale.x = 0.02  # line width, m
-    color = marker.color
-    color.r, color.g, color.b, color.a = rgba
-    closed = [*points, points[0]] if points else []
-    marker.points = [Point(x=float(px), y=float(py)) for px, py in closed]
-    return marker
-
-
-def formation_markers(
-    stamp_ns: int,
-    slots: Sequence[tuple[float, float]],
-    actual: Sequence[tuple[float, float]],
-) -> MarkerArray:
-    """Build the formation visualization at ``stamp_ns`` (int ns).
-
-    Two closed LINE_STRIP markers in frame ``world``: the desired slot positions (ns
-    ``desired``, id 0, green) and the robots' actual positions (ns ``actual``, id 1, orange),
-    each a list of (x, y) in m in robot order; line width 0.02 m.
-    """
-    msg = MarkerArray()
-    msg.markers = [
-        _line_strip(stamp_ns, "desired", 0, slots, (0.1, 0.8, 0.2, 0.9)),
-        _line_strip(stamp_ns, "actual", 1, actual, (1.0, 0.5, 0.0, 1.0)),
-    ]
-    return msg

@@ -6,9 +6,11 @@ same topics, types, stamps and payloads as the lockstep graph (shared/INTERFACES
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -16,8 +18,15 @@ from . import conversions as conv
 from . import wire
 from .core.control import ControlOutput
 from .core.formation import StructureState
+from .core.noise import NoiseSettings
+from .core.robot import RobotParams
 from .core.stepper import RobotSample
 from .core.types import Pose2D, SlotReference
+from .markers import FormationView
+from .wire import Covariance, FrameTransform
+
+if TYPE_CHECKING:
+    from .settings import ScenarioSettings, Settings
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -25,6 +34,7 @@ TRAJECTORY = "trajectory_msgs/msg/MultiDOFJointTrajectory"
 CLOCK = "rosgraph_msgs/msg/Clock"
 TIME_REFERENCE = "sensor_msgs/msg/TimeReference"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 # Per-robot topics (relative names, resolved in the robot's namespace) and their types.
 GROUND_TRUTH, ODOM, JOINT_STATES, TORQUE_CMD, REFERENCE = (
@@ -47,12 +57,19 @@ CLOCK_TOPIC = "/clock"
 FORMATION_STATE = "/formation/state"
 FORMATION_PROGRESS = "/formation/progress"
 FORMATION_MARKERS = "/formation/markers"
+TF_TOPIC = "/tf"
+TF_STATIC_TOPIC = "/tf_static"
+TF_AVAILABLE = importlib.util.find_spec("tf2_msgs") is not None
+"""Whether tf2_msgs (TFMessage) is installed: without it no node can publish /tf or /tf_static,
+so neither the graph nor ``simulate`` does (they stay byte-identical)."""
 GRAPH_TOPICS: dict[str, str] = {
     CLOCK_TOPIC: CLOCK,
     FORMATION_STATE: ODOMETRY,
     FORMATION_PROGRESS: TIME_REFERENCE,
     FORMATION_MARKERS: MARKER_ARRAY,
+    **({TF_TOPIC: TF_MESSAGE, TF_STATIC_TOPIC: TF_MESSAGE} if TF_AVAILABLE else {}),
 }
+"""The planner's topics (lockstep; in real time it publishes no /clock)."""
 
 
 def robot_topic(robot: str, name: str) -> str:
@@ -85,17 +102,27 @@ def all_topics(robots: Sequence[str]) -> list[tuple[str, str]]:
 
 @dataclass(frozen=True, slots=True)
 class StepClock:
-    """Stamps of the lockstep: t_k = k * period_ns (int ns), markers every marker_every steps."""
+    """Stamps of the lockstep: t_k = k * period_ns (int ns), markers every marker_every steps,
+    /tf every tf_every steps."""
 
     period_ns: int
     marker_every: int
+    tf_every: int = 1
 
     @classmethod
-    def from_periods(cls, control_period: float, marker_period: float) -> StepClock:
-        """From the control period and the marker period (s); marker_period 0 = every step."""
-        period_ns = round(control_period * 1e9)
-        every = max(1, round(marker_period / control_period)) if marker_period > 0 else 1
-        return cls(period_ns, every)
+    def from_periods(cls, control_period: float, marker_period: float,
+                     tf_period: float = 0.0) -> StepClock:
+        """From the control, marker and tf periods (s); a period of 0 = every step."""
+        def every(period: float) -> int:
+            return max(1, round(period / control_period)) if period > 0 else 1
+
+        return cls(round(control_period * 1e9), every(marker_period), every(tf_period))
+
+    @classmethod
+    def of(cls, scenario: ScenarioSettings) -> StepClock:
+        """The step clock of a scenario."""
+        return cls.from_periods(scenario.control_period, scenario.marker_period,
+                                scenario.tf_period)
 
     def stamp(self, k: int) -> int:
         """t_k in ns."""
@@ -105,42 +132,151 @@ class StepClock:
         """Whether step k publishes the formation markers."""
         return k % self.marker_every == 0
 
+    def tf_due(self, k: int) -> bool:
+        """Whether step k publishes /tf."""
+        return k % self.tf_every == 0
 
-def plant_messages(stamp: int, robot: str, sample: RobotSample) -> list[tuple[str, bytes]]:
-    """Rule 1: serialized ground_truth, odom and joint_states of one robot for t_k."""
+
+def topic_counts(robots: Sequence[str], clock: StepClock, steps: int) -> dict[str, int]:
+    """Messages per topic of a complete lockstep run of ``steps`` control periods (steps + 1
+    stamps): one per stamp, the markers and /tf when due, /tf_static once."""
+    samples = steps + 1
+    due = {FORMATION_MARKERS: clock.markers_due, TF_TOPIC: clock.tf_due}
+    out = {}
+    for topic, _ in all_topics(robots):
+        if topic == TF_STATIC_TOPIC:
+            out[topic] = 1
+        elif topic in due:
+            out[topic] = sum(1 for k in range(samples) if due[topic](k))
+        else:
+            out[topic] = samples
+    return out
+
+
+UNMEASURED_VARIANCE = 1e6
+"""Variance given to what the odometry does not measure (z, roll, pitch; lateral, vertical and
+roll/pitch rates), the ROS convention for "ignore this"."""
+
+
+def odom_covariance(noise: NoiseSettings, params: RobotParams) -> tuple[Covariance, Covariance]:
+    """The pose and twist covariances of a robot's odom, from the measurement noise.
+
+    Pose: position_stddev^2 (m^2) on x and y, heading_stddev^2 (rad^2) on yaw. Twist: the
+    independent wheel-speed noise sigma_w (rad/s) through v = r (w_r + w_l) / 2 and
+    omega = r (w_r - w_l) / (2 b): var v = r^2 sigma_w^2 / 2, var omega = r^2 sigma_w^2 /
+    (2 b^2), no cross term. The other dimensions get UNMEASURED_VARIANCE.
+    """
+    big = UNMEASURED_VARIANCE
+    pos, yaw = noise.position_stddev**2, noise.heading_stddev**2
+    r, b, w = params.wheel_radius, params.half_axle, noise.wheel_speed_stddev**2
+    pose = wire.diagonal_covariance((pos, pos, big, big, big, yaw))
+    twist = wire.diagonal_covariance((0.5 * r * r * w, big, big, big, big,
+                                      0.5 * r * r * w / (b * b)))
+    return pose, twist
+
+
+def plant_messages(
+    stamp: int,
+    robot: str,
+    sample: RobotSample,
+    covariance: tuple[Covariance, Covariance] = (wire.ZERO_COVARIANCE, wire.ZERO_COVARIANCE),
+) -> list[tuple[str, bytes]]:
+    """Rule 1: serialized ground_truth, odom and joint_states of one robot for t_k.
+
+    ``covariance``: the odom's pose and twist covariances (:func:`odom_covariance`); the ground
+    truth is exact (zero covariances)."""
     child = conv.base_link(robot)
     return [
         (GROUND_TRUTH, wire.encode_odometry(stamp, child, sample.ground_truth)),
-        (ODOM, wire.encode_odometry(stamp, child, sample.odom)),
+        (ODOM, wire.encode_odometry(stamp, child, sample.odom, wire.WORLD_FRAME, *covariance)),
         (JOINT_STATES, wire.encode_joint_state(stamp, sample.wheels)),
     ]
 
 
-def planner_messages(
-    stamp: int,
-    robots: Sequence[str],
-    structure: StructureState,
-    refs: Sequence[SlotReference],
-    actual: Sequence[tuple[float, float]],
-    markers: bool,
-) -> list[tuple[str, bytes]]:
-    """Rule 2: serialized /clock, every robot's reference and the /formation/ topics for t_k."""
-    out = [(CLOCK_TOPIC, wire.encode_clock(stamp))]
-    out += [
-        (robot_topic(r, REFERENCE), wire.encode_reference(stamp, conv.base_link(r), ref))
-        for r, ref in zip(robots, refs, strict=True)
+def wheel_frame(robot: str, side: str) -> str:
+    """The frame of one wheel's hub, e.g. 'robot2/left_wheel' (side 'left' or 'right')."""
+    return f"{robot.strip('/')}/{side}_wheel"
+
+
+def static_transforms(stamp: int, robots: Sequence[str], params: RobotParams
+                      ) -> list[FrameTransform]:
+    """/tf_static: each robot's wheel hubs in its base_link (at A, on the ground: x forward,
+    y left, z up): right wheel at (0, -b, r), left at (0, b, r), not rotating (the wheel
+    angles are in joint_states)."""
+    r, b = params.wheel_radius, params.half_axle
+    return [
+        FrameTransform(stamp, conv.base_link(robot), wheel_frame(robot, side), 0.0, y, r, 0.0)
+        for robot in robots
+        for side, y in (("right", -b), ("left", b))
+    ]
+
+
+def dynamic_transforms(stamp: int, robots: Sequence[str], structure: StructureState,
+                       truth: Sequence[tuple[int, Pose2D]]) -> list[FrameTransform]:
+    """/tf: world -> robotN/base_link for every robot from its ground truth (each with the
+    stamp of its ground truth) and world -> formation, the virtual structure's centre and
+    heading psi, stamped ``stamp`` (int ns)."""
+    out = [
+        FrameTransform(t, wire.WORLD_FRAME, conv.base_link(r), p.x, p.y, 0.0, p.yaw)
+        for r, (t, p) in zip(robots, truth, strict=True)
     ]
     st = structure
-    speed = math.hypot(st.vx, st.vy)
-    pose = Pose2D(st.x, st.y, st.psi, speed, st.psi_dot)
-    out.append((FORMATION_STATE, wire.encode_odometry(stamp, conv.FORMATION_FRAME, pose)))
-    s_ns = round(st.s * 1e9)
-    out.append((FORMATION_PROGRESS, wire.encode_time_reference(stamp, s_ns, "virtual_structure")))
-    if markers:
-        slots = [(r.x, r.y) for r in refs]
-        msg = conv.formation_markers(stamp, slots, actual)
-        out.append((FORMATION_MARKERS, conv.serialize(msg)))
+    out.append(FrameTransform(stamp, wire.WORLD_FRAME, conv.FORMATION_FRAME, st.x, st.y, 0.0,
+                              st.psi))
     return out
+
+
+class PlannerMessages:
+    """Rule 2: what the planner publishes, built the same way by the node and ``simulate``.
+
+    Pure but for the marker trails, which it keeps between marker steps.
+    """
+
+    def __init__(self, settings: Settings) -> None:
+        self.robots = settings.robots
+        self.params = settings.robot
+        self.clock = StepClock.of(settings.scenario)
+        self.lockstep = settings.scenario.time_mode == "lockstep"
+        self.view = FormationView(self.robots, settings.robot, settings.formation)
+
+    def static(self, stamp: int) -> list[tuple[str, bytes]]:
+        """The messages published once, at the start: /tf_static (when tf2_msgs is there)."""
+        if not TF_AVAILABLE:
+            return []
+        return [(TF_STATIC_TOPIC, wire.encode_tf(static_transforms(stamp, self.robots,
+                                                                   self.params)))]
+
+    def step(
+        self,
+        k: int,
+        stamp: int,
+        structure: StructureState,
+        refs: Sequence[SlotReference],
+        truth: Sequence[tuple[int, Pose2D]],
+    ) -> list[tuple[str, bytes]]:
+        """Serialized /clock (lockstep only: real time runs on the system clock), every robot's
+        reference, the /formation/ topics and /tf of step k at ``stamp`` (int ns), from the
+        robots' ground truths (each with its own stamp, as decoded)."""
+        out = [(CLOCK_TOPIC, wire.encode_clock(stamp))] if self.lockstep else []
+        out += [
+            (robot_topic(r, REFERENCE), wire.encode_reference(stamp, conv.base_link(r), ref))
+            for r, ref in zip(self.robots, refs, strict=True)
+        ]
+        st = structure
+        speed = math.hypot(st.vx, st.vy)
+        pose = Pose2D(st.x, st.y, st.psi, speed, st.psi_dot)
+        out.append((FORMATION_STATE, wire.encode_odometry(stamp, conv.FORMATION_FRAME, pose)))
+        s_ns = round(st.s * 1e9)
+        out.append((FORMATION_PROGRESS,
+                    wire.encode_time_reference(stamp, s_ns, "virtual_structure")))
+        if TF_AVAILABLE and self.clock.tf_due(k):
+            out.append((TF_TOPIC, wire.encode_tf(dynamic_transforms(stamp, self.robots, st,
+                                                                    truth))))
+        if self.clock.markers_due(k):
+            slots = [(r.x, r.y) for r in refs]
+            out.append((FORMATION_MARKERS,
+                        self.view.markers(stamp, st, slots, [p for _, p in truth])))
+        return out
 
 
 def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, bytes]:
@@ -186,9 +322,19 @@ of the same reliable publisher gets the next sample as soon as it arrives. The p
 reliable, so the recorder (a reliable reader) still records every message."""
 
 
+TF_STATIC_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""/tf_static, as tf2's static broadcaster offers it: reliable, transient local, keep last 1:
+published once, every late joiner (RViz, the recorder) still gets it."""
+
+
 def offered_qos(topic: str) -> QoSProfile:
     """The QoS the graph's publisher of ``topic`` offers."""
-    return LOCKSTEP_QOS
+    return TF_STATIC_QOS if topic == TF_STATIC_TOPIC else LOCKSTEP_QOS
 
 
 def input_qos(realtime: bool) -> QoSProfile:

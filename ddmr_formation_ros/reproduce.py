@@ -359,15 +359,12 @@ def canonical_bag(src: Path, dst: Path) -> tuple[dict[str, int], str]:
 
 def expected_counts(settings: Settings) -> dict[str, int]:
     """Messages per topic of a complete lockstep recording: every topic of the graph at each
-    of the steps + 1 stamps, the markers every ``formation.marker_period``."""
+    of the steps + 1 stamps, the markers every ``formation.marker_period``, /tf every
+    ``formation.tf_period``, /tf_static once."""
     from . import protocol
 
-    samples = settings.scenario.steps + 1
-    clock = protocol.StepClock.from_periods(settings.scenario.control_period,
-                                            settings.scenario.marker_period)
-    markers = sum(1 for k in range(samples) if clock.markers_due(k))
-    return {topic: markers if topic == protocol.FORMATION_MARKERS else samples
-            for topic, _ in protocol.all_topics(settings.robots)}
+    clock = protocol.StepClock.of(settings.scenario)
+    return protocol.topic_counts(settings.robots, clock, settings.scenario.steps)
 
 
 def missing_messages(counts: Mapping[str, int], settings: Settings) -> str:

@@ -69,6 +69,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "Publish /formation/markers every this many seconds of sim time (0 = every step)",
     ),
     _P(
+        "formation.tf_period",
+        DOUBLE,
+        0.0,
+        "Publish /tf every this many seconds of sim time (0 = every step), >= 0",
+    ),
+    _P(
         "graph.record",
         BOOL,
         False,
@@ -194,6 +200,7 @@ class ScenarioSettings:
     time_mode: str
     step_timeout: float
     marker_period: float
+    tf_period: float
 
     @property
     def period_ns(self) -> int:
@@ -450,6 +457,7 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         time_mode=_choice("scenario.time_mode", v["scenario.time_mode"], TIME_MODES),
         step_timeout=_positive("scenario.step_timeout", v["scenario.step_timeout"]),
         marker_period=_nonnegative("formation.marker_period", v["formation.marker_period"]),
+        tf_period=_nonnegative("formation.tf_period", v["formation.tf_period"]),
     )
     robot = RobotParams(
         **{

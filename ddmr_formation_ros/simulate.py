@@ -32,10 +32,11 @@ def simulate(
     :func:`~ddmr_formation_ros.bag.writer.bag_directory`).
     """
     robots = settings.robots
-    clock = protocol.StepClock.from_periods(
-        settings.scenario.control_period, settings.scenario.marker_period
-    )
-    stepper = settings.stepper(link=wire.WireLink())
+    clock = protocol.StepClock.of(settings.scenario)
+    link = wire.WireLink()
+    stepper = settings.stepper(link=link)
+    planner = protocol.PlannerMessages(settings)
+    covariance = protocol.odom_covariance(settings.noise, settings.robot)
     progress = Progress(
         f"simulate {settings.scenario.name}", settings.scenario.duration, enabled=show_progress
     )
@@ -50,19 +51,17 @@ def simulate(
             for r in robots
         ]
         try:
+            for topic, msg in planner.static(0):
+                write(handles[topic], 0, msg)
             for step in stepper:
                 stamp = clock.stamp(step.k)
                 for robot, hs, sample in zip(robots, per_robot, step.robots, strict=True):
-                    for name, msg in protocol.plant_messages(stamp, robot, sample):
+                    for name, msg in protocol.plant_messages(stamp, robot, sample, covariance):
                         write(hs[name], stamp, msg)
-                actual = [(s.ground_truth.x, s.ground_truth.y) for s in step.robots]
-                for topic, msg in protocol.planner_messages(
-                    stamp,
-                    robots,
-                    step.structure,
-                    step.references,
-                    actual,
-                    clock.markers_due(step.k),
+                # The planner's ground truths as it decodes them (the yaw via its quaternion).
+                truth = [(stamp, link.pose(s.ground_truth)) for s in step.robots]
+                for topic, msg in planner.step(
+                    step.k, stamp, step.structure, step.references, truth
                 ):
                     write(handles[topic], stamp, msg)
                 for hs, cmd in zip(per_robot, step.commands, strict=True):

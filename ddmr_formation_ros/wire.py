@@ -3,7 +3,7 @@
 The lockstep graph moves about 18 messages per 10 ms step, and building rclpy message objects
 and (de)serializing them costs more than the physics. This module writes and reads the
 serialized form (little-endian XCDR1, what rmw_fastrtps puts on the wire and rosbag2 stores)
-of the five message types the nodes exchange, with one precompiled ``struct`` layout per
+of the message types the nodes exchange (and /tf), with one precompiled ``struct`` layout per
 message shape. The bytes decode (in rclpy, rosbags and mcap-ros2) to exactly the message that
 ``rclpy.serialization.serialize_message`` would encode, and equal its bytes except that padding
 is always zero (rclpy leaves whatever was in its buffer in padding bytes, and appends stray
@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Sequence
 from functools import lru_cache
+from typing import NamedTuple
 
 from .core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
 
@@ -82,6 +84,20 @@ def _yaw_quaternion(yaw: float) -> tuple[float, float]:
 
 
 # -------------------------------------------------------------------------------- Odometry
+Covariance = tuple[float, ...]
+"""A row-major 6x6 covariance (36 values) over (x, y, z, rotation about x, y, z)."""
+
+ZERO_COVARIANCE: Covariance = (0.0,) * 36
+
+
+def diagonal_covariance(diagonal: tuple[float, float, float, float, float, float]) -> Covariance:
+    """The 36 values of the 6x6 covariance with this diagonal, zero elsewhere."""
+    out = [0.0] * 36
+    for i, value in enumerate(diagonal):
+        out[7 * i] = float(value)
+    return tuple(out)
+
+
 @lru_cache(maxsize=64)
 def _odometry_layout(frame: str, child: str) -> tuple[struct.Struct, tuple]:
     lay = _Layout()
@@ -90,22 +106,30 @@ def _odometry_layout(frame: str, child: str) -> tuple[struct.Struct, tuple]:
     lay.string(frame)
     lay.string(child)
     lay.prim("d", 8, 7)  # pose.pose: position xyz, orientation xyzw
-    lay.zeros(8, 36)  # pose.covariance
+    lay.prim("d", 8, 36)  # pose.covariance
     lay.prim("d", 8, 6)  # twist.twist: linear xyz, angular xyz
-    lay.zeros(8, 36)  # twist.covariance
+    lay.prim("d", 8, 36)  # twist.covariance
     return lay.compile(), (*_str(frame), *_str(child))
 
 
-def encode_odometry(stamp: int, child_frame: str, pose: Pose2D, frame: str = WORLD_FRAME) -> bytes:
+def encode_odometry(
+    stamp: int,
+    child_frame: str,
+    pose: Pose2D,
+    frame: str = WORLD_FRAME,
+    pose_covariance: Covariance = ZERO_COVARIANCE,
+    twist_covariance: Covariance = ZERO_COVARIANCE,
+) -> bytes:
     """nav_msgs/Odometry: pose of A in ``frame`` (z = 0, yaw as quaternion about z), twist in
-    the child frame: linear.x = v (m/s), angular.z = omega (rad/s); covariances zero."""
+    the child frame: linear.x = v (m/s), angular.z = omega (rad/s); the covariances as given
+    (36 values each, m^2, rad^2, (m/s)^2, (rad/s)^2; zero by default)."""
     st, (lf, f, lc, c) = _odometry_layout(frame, child_frame)
     sec, nsec = divmod(stamp, _NS)
     qz, qw = _yaw_quaternion(pose.yaw)
     return st.pack(
         ENCAPSULATION, sec, nsec, lf, f, lc, c,
-        pose.x, pose.y, 0.0, 0.0, 0.0, qz, qw,
-        pose.v, 0.0, 0.0, 0.0, 0.0, pose.omega,
+        pose.x, pose.y, 0.0, 0.0, 0.0, qz, qw, *pose_covariance,
+        pose.v, 0.0, 0.0, 0.0, 0.0, pose.omega, *twist_covariance,
     )
 
 
@@ -219,6 +243,45 @@ def encode_time_reference(stamp: int, time_ref: int, source: str) -> bytes:
     """sensor_msgs/TimeReference: header.stamp = stamp, time_ref (both ns), source."""
     st, (ls, s) = _time_reference_layout(source)
     return st.pack(ENCAPSULATION, *divmod(stamp, _NS), *_EMPTY, *divmod(time_ref, _NS), ls, s)
+
+
+# ------------------------------------------------------------------------------- TFMessage
+class FrameTransform(NamedTuple):
+    """One geometry_msgs/TransformStamped: where frame ``child`` is in frame ``parent`` at
+    ``stamp`` (int ns): translation (x, y, z) in m, rotation by ``yaw`` (rad) about z."""
+
+    stamp: int
+    parent: str
+    child: str
+    x: float
+    y: float
+    z: float
+    yaw: float
+
+
+@lru_cache(maxsize=64)
+def _tf_layout(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, tuple]:
+    lay = _Layout()
+    lay.prim("I", 4)  # transforms count
+    strings = []
+    for parent, child in frames:
+        lay.prim("i", 4)
+        lay.prim("I", 4)  # header.stamp
+        lay.string(parent)  # header.frame_id
+        lay.string(child)  # child_frame_id
+        lay.prim("d", 8, 7)  # transform: translation xyz, rotation xyzw
+        strings.append((*_str(parent), *_str(child)))
+    return lay.compile(), tuple(strings)
+
+
+def encode_tf(transforms: Sequence[FrameTransform]) -> bytes:
+    """tf2_msgs/TFMessage of these transforms, in this order (each with its own stamp)."""
+    st, strings = _tf_layout(tuple((t.parent, t.child) for t in transforms))
+    values: list = [ENCAPSULATION, len(transforms)]
+    for t, names in zip(transforms, strings, strict=True):
+        qz, qw = _yaw_quaternion(t.yaw)
+        values += (*divmod(t.stamp, _NS), *names, t.x, t.y, t.z, 0.0, 0.0, qz, qw)
+    return st.pack(*values)
 
 
 # ---------------------------------------------------------------------------------- reading
@@ -414,6 +477,32 @@ def decode_reference(data: bytes, joint: str | None = None) -> tuple[int, SlotRe
     _finite(what, _REF_FIELDS, (tx, ty, qx, qy, qz, qw, vx, vy, wz, ax, ay, az))
     theta = _yaw(qx, qy, qz, qw, what, "transforms[0].rotation")
     return stamp, SlotReference(tx, ty, theta, vx, vy, wz, ax, ay, az)
+
+
+_TF_FIELDS = ("translation.x", "translation.y", "translation.z", "rotation.x", "rotation.y",
+              "rotation.z", "rotation.w")
+
+
+def decode_tf(data: bytes) -> list[FrameTransform]:
+    """The transforms of a serialized tf2_msgs/TFMessage (yaw of each rotation; the encoder
+    writes rotations about z only); WireError naming a bad field."""
+    what = "TFMessage"
+    r = _Reader(data, what)
+    n = r.u32()
+    if n > 4096:
+        raise WireError(f"{what}: field 'transforms' has {n} entries")
+    out = []
+    for i in range(n):
+        sec, nsec = r.unpack(_TIME, 4)
+        if nsec >= _NS:
+            raise WireError(f"{what}: field 'transforms[{i}].header.stamp.nanosec' is {nsec}")
+        parent, child = r.string(), r.string()
+        values = r.doubles(7)
+        _finite(what, tuple(f"transforms[{i}].transform.{f}" for f in _TF_FIELDS), values)
+        x, y, z, qx, qy, qz, qw = values
+        yaw = _yaw(qx, qy, qz, qw, what, f"transforms[{i}].transform.rotation")
+        out.append(FrameTransform(sec * _NS + nsec, parent, child, x, y, z, yaw))
+    return out
 
 
 class WireLink:

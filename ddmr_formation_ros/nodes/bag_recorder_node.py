@@ -37,7 +37,7 @@ from ..ros_env import apply_ros_defaults
 _TIME = struct.Struct("<iI")
 # Offset of the first builtin_interfaces/Time in the CDR payload, after the 4-byte encapsulation
 # header: types that begin with a Header (or a Time) have it at 4; MarkerArray's first marker
-# after the 4-byte sequence length.
+# and TFMessage's first transform after the 4-byte sequence length.
 _STAMP_OFFSET = {
     "nav_msgs/msg/Odometry": 4,
     "sensor_msgs/msg/JointState": 4,
@@ -46,6 +46,7 @@ _STAMP_OFFSET = {
     "rosgraph_msgs/msg/Clock": 4,
     "geometry_msgs/msg/PoseStamped": 4,
     "visualization_msgs/msg/MarkerArray": 8,
+    "tf2_msgs/msg/TFMessage": 8,
 }
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 _DRAIN_MAX = 5.0

@@ -1,8 +1,9 @@
 """formation_planner_node: moves the virtual structure and publishes every robot's reference.
 
 Lockstep: once it holds ground_truth stamped t_k from every robot, it publishes /clock = t_k,
-every robot's reference for t_k and the /formation/ topics, then advances the structure.
-It is the graph's time keeper: /clock carries the sim time.
+every robot's reference for t_k, the /formation/ topics and /tf, then advances the structure.
+It is the graph's time keeper: /clock carries the sim time (in real time the graph runs on the
+system clock and there is no /clock). It publishes /tf_static once, at its start.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from visualization_msgs.msg import MarkerArray
 
 from .. import protocol as proto
 from .. import wire
+from ..core.types import Pose2D
 from .base import EXIT_DIVERGED, FormationNode, finite, run_node
 
 
@@ -32,33 +34,44 @@ class FormationPlannerNode(FormationNode):
         s = self.settings
         self.robots = s.robots
         self.structure = s.virtual_structure()
-        qos = proto.offered_qos("")
+        self.messages = proto.PlannerMessages(s)
         inputs = proto.input_qos(not self.lockstep)
         self.ref_pubs = {
             r: self.create_publisher(
-                MultiDOFJointTrajectory, proto.robot_topic(r, proto.REFERENCE), qos
+                MultiDOFJointTrajectory, proto.robot_topic(r, proto.REFERENCE),
+                proto.offered_qos(proto.REFERENCE),
             )
             for r in self.robots
         }
-        types = {proto.CLOCK_TOPIC: Clock, proto.FORMATION_STATE: Odometry,
-                 proto.FORMATION_PROGRESS: TimeReference, proto.FORMATION_MARKERS: MarkerArray}
-        self.graph_pubs = {t: self.create_publisher(cls, t, qos) for t, cls in types.items()}
+        types = {proto.FORMATION_STATE: Odometry, proto.FORMATION_PROGRESS: TimeReference,
+                 proto.FORMATION_MARKERS: MarkerArray}
+        if self.lockstep:
+            types[proto.CLOCK_TOPIC] = Clock
+        if proto.TF_AVAILABLE:
+            from tf2_msgs.msg import TFMessage
+
+            types[proto.TF_TOPIC] = types[proto.TF_STATIC_TOPIC] = TFMessage
+        self.graph_pubs = {t: self.create_publisher(cls, t, proto.offered_qos(t))
+                           for t, cls in types.items()}
         self.pubs = {**{proto.robot_topic(r, proto.REFERENCE): p for r, p in self.ref_pubs.items()},
                      **self.graph_pubs}
         for p in self.ref_pubs.values():
             self.gate_on(p, consumers=1)  # the robot's controller
         for p in self.graph_pubs.values():
             self.gate_on(p, consumers=0)  # only the recorder, when there is one
-        self.truth: dict[int, dict[str, tuple[float, float]]] = {}
+        self.truth: dict[int, dict[str, Pose2D]] = {}
         for r in self.robots:
             self.create_subscription(
                 Odometry, proto.robot_topic(r, proto.GROUND_TRUTH),
                 lambda data, r=r: self.on_ground_truth(r, data), inputs, raw=True,
             )
-        self.latest: dict[str, tuple[float, float]] = {}
+        self.latest: dict[str, tuple[int, Pose2D]] = {}
         self.t0: float | None = None
         self.last_tick = 0.0
         self.warm_up()
+        stamp = 0 if self.lockstep else self.get_clock().now().nanoseconds
+        for topic, msg in self.messages.static(stamp):  # transient local: late joiners get it
+            self.pubs[topic].publish(msg)
         if self.lockstep:
             self.waiting(self.describe_missing)
         else:
@@ -69,9 +82,10 @@ class FormationPlannerNode(FormationNode):
         rosbags' type store (about 0.2 s), which would otherwise stall the first real-time
         ticks while the plants already run."""
         structure = self.settings.virtual_structure()
-        slots = [(r.x, r.y) for r in structure.initial_slots()]
-        state, refs = structure.step(slots)
-        proto.planner_messages(0, self.robots, state, refs, slots, True)
+        slots = structure.initial_slots()
+        state, refs = structure.step([(r.x, r.y) for r in slots])
+        truth = [(0, Pose2D(r.x, r.y, r.theta, 0.0, 0.0)) for r in slots]
+        proto.PlannerMessages(self.settings).step(0, 0, state, refs, truth)
 
     def describe_missing(self) -> str:
         have = self.truth.get(self.clock.stamp(self.k), {})
@@ -88,7 +102,7 @@ class FormationPlannerNode(FormationNode):
             self.rejects.reject(topic, str(exc))
             return
         if not self.lockstep:
-            self.latest[robot] = (pose.x, pose.y)
+            self.latest[robot] = (stamp, pose)
             return
         if not self.is_current(topic, stamp):
             return
@@ -96,17 +110,18 @@ class FormationPlannerNode(FormationNode):
         if robot in have:  # the first message of a step counts, as in the plant
             self.rejects.reject(topic, f"a second message stamped {stamp * 1e-9:.3f} s")
             return
-        have[robot] = (pose.x, pose.y)
+        have[robot] = pose
         if len(have) == len(self.robots):
             del self.truth[stamp]
-            actual = [have[r] for r in self.robots]
-            self.when_open(lambda: self.publish_step(stamp, actual))
+            truth = [(stamp, have[r]) for r in self.robots]
+            self.when_open(lambda: self.publish_step(stamp, truth))
 
     def realtime_tick(self) -> None:
         """Move the structure by the wall time elapsed and publish with the latest positions.
 
         The structure's clock starts when every robot has reported once; references are
-        stamped with the ROS clock (system time).
+        stamped with the ROS clock (system time), each robot's /tf transform with the stamp of
+        its latest ground truth.
         """
         if not self.context.ok():  # being stopped: rclpy's SIGINT handler shut it down
             return
@@ -119,8 +134,11 @@ class FormationPlannerNode(FormationNode):
         stamp = self.get_clock().now().nanoseconds
         self.publish_step(stamp, [self.latest[r] for r in self.robots], dt)
 
-    def publish_step(self, stamp: int, actual: list[tuple[float, float]],
+    def publish_step(self, stamp: int, truth: list[tuple[int, Pose2D]],
                      dt: float | None = None) -> None:
+        """Advance the structure from the robots' ground truths (stamp ns, pose) and publish
+        step k (stamped ``stamp``, int ns); ``dt`` (s): real time's elapsed wall time."""
+        actual = [(p.x, p.y) for _, p in truth]
         state, refs = self.structure.step(actual, dt)
         if not all(finite(r.x, r.y, r.theta, r.vx, r.vy, r.omega, r.ax, r.ay, r.alpha)
                    for r in refs):
@@ -128,10 +146,9 @@ class FormationPlannerNode(FormationNode):
             self.fail(EXIT_DIVERGED, f"the references for t = {t:.3f} s are not finite (robot "
                                      f"positions {actual}): nothing was published")
             return
-        for topic, msg in proto.planner_messages(
-            stamp, self.robots, state, refs, actual, self.clock.markers_due(self.k)
-        ):
-            self.pubs[topic].publish(msg)
+        for topic, msg in self.messages.step(self.k, stamp, state, refs, truth):
+            if not self.publish(self.pubs[topic], msg):
+                return  # being stopped
         t = self.clock.stamp(self.k) * 1e-9 if self.lockstep else self.last_tick - self.t0
         if self.k % 100 == 0 or self.k >= self.steps:
             print(f"progress t={t:.3f}", flush=True)

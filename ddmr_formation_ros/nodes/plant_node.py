@@ -28,6 +28,7 @@ class PlantNode(FormationNode):
         self.robot = self.robot_name()
         self.unit = self.settings.robot_unit(self.robot)
         self.period = self.settings.scenario.control_period
+        self.covariance = proto.odom_covariance(self.settings.noise, self.settings.robot)
         qos = proto.offered_qos("")
         inputs = proto.input_qos(not self.lockstep)
         self.pubs = {
@@ -64,7 +65,7 @@ class PlantNode(FormationNode):
 
     def publish_state(self) -> None:
         stamp = self.clock.stamp(self.k)
-        for name, msg in proto.plant_messages(stamp, self.robot, self.unit.sample()):
+        for name, msg in self.messages(stamp):
             self.pubs[name].publish(msg)
         self.waiting(
             lambda: (
@@ -72,6 +73,10 @@ class PlantNode(FormationNode):
                 f"{self.clock.stamp(self.k) * 1e-9:.3f} s"
             )
         )
+
+    def messages(self, stamp: int) -> list[tuple[str, bytes]]:
+        """Rule 1: this robot's serialized ground_truth, odom and joint_states at ``stamp``."""
+        return proto.plant_messages(stamp, self.robot, self.unit.sample(), self.covariance)
 
     # -- lockstep ---------------------------------------------------------------------------
     def on_command(self, data: bytes) -> None:
@@ -135,8 +140,9 @@ class PlantNode(FormationNode):
                 return
         self.last_tick = now
         stamp = self.get_clock().now().nanoseconds
-        for name, msg in proto.plant_messages(stamp, self.robot, self.unit.sample()):
-            self.pubs[name].publish(msg)
+        for name, msg in self.messages(stamp):
+            if not self.publish(self.pubs[name], msg):
+                return  # being stopped
 
 
 def main(args: list[str] | None = None) -> None:

@@ -187,18 +187,5 @@ def test_formation_state_twist_is_in_the_structure_frame() -> None:
     assert conv.pose_from_odometry(msg).yaw == pytest.approx(psi)
 
 
-def test_formation_markers_are_closed_strips() -> None:
-    slots_xy = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)]
-    actual = [(0.1, 0.0), (1.0, 0.1), (0.0, 1.1)]
-    msg = conv.formation_markers(7, slots_xy, actual)
-    desired, real = msg.markers
-    assert (desired.ns, desired.id, real.ns, real.id) == ("desired", 0, "actual", 1)
-    for marker, points in ((desired, slots_xy), (real, actual)):
-        assert marker.type == marker.LINE_STRIP and marker.header.frame_id == "world"
-        assert [(p.x, p.y) for p in marker.points] == [*points, points[0]]
-        assert marker.scale.x > 0.0 and marker.color.a > 0.0
-    serialize_message(msg)
-
-
 def test_clock() -> None:
     assert conv.stamp_ns(conv.clock(1_500_000_001).clock) == 1_500_000_001

@@ -24,6 +24,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from ddmr_formation_ros import wire
+
 CLI = str(Path(sys.executable).with_name("ddmr-formation"))
 SCENARIOS = ("circle", "circle_disturbed", "eight", "eight_disturbed")
 DURATION = 2.0
@@ -302,11 +304,12 @@ def test_simulate_is_deterministic(runs: dict[str, Run]) -> None:
 
 
 def test_noise_changes_odom_but_not_ground_truth_stamps(runs: dict[str, Run]) -> None:
-    """In the disturbed run the measured odom differs from ground truth; undisturbed it is equal."""
+    """In the disturbed run the measured odom differs from ground truth; undisturbed it is equal
+    (pose and twist: the odom's covariances are its own, the ground truth's zero)."""
     for scenario, noisy in (("circle", False), ("circle_disturbed", True)):
         msgs = read_raw(runs[scenario].bag)
-        gt = [m[2] for m in msgs if m[0] == "/robot2/ground_truth"]
-        odom = [m[2] for m in msgs if m[0] == "/robot2/odom"]
+        gt = [wire.decode_odometry(m[2]) for m in msgs if m[0] == "/robot2/ground_truth"]
+        odom = [wire.decode_odometry(m[2]) for m in msgs if m[0] == "/robot2/odom"]
         assert len(gt) == len(odom) == STEPS + 1
         differ = sum(g != o for g, o in zip(gt, odom, strict=True))
         assert (differ > STEPS // 2) if noisy else (differ == 0), (scenario, differ)

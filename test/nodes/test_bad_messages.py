@@ -114,6 +114,7 @@ class Harness:
         self.executor.add_node(self.node)
         self.inbox: dict[str, dict[int, list[bytes]]] = {}
         self.period_ns = self.settings.scenario.period_ns
+        self.covariance = protocol.odom_covariance(self.settings.noise, self.settings.robot)
 
     def listen(self, topic: str, cls: type) -> None:
         """Keep every message of ``topic`` by its stamp."""
@@ -207,7 +208,7 @@ def test_plant_rejects_bad_commands_and_integrates_only_good_ones(tmp_path):
             stamp = step.k * h.period_ns
             h.spin_until(lambda s=stamp: all(s in box for box in h.inbox.values()),
                          f"no plant state for step {step.k}")
-            expected = dict(protocol.plant_messages(stamp, "robot1", step.robots[0]))
+            expected = dict(protocol.plant_messages(stamp, "robot1", step.robots[0], h.covariance))
             for name, box in h.inbox.items():
                 assert box[stamp] == [expected[name.rsplit("/", 1)[1]]], f"{name} {step.k}"
             for bad in bad_for(step.k, stamp):
@@ -221,7 +222,7 @@ def test_plant_rejects_bad_commands_and_integrates_only_good_ones(tmp_path):
         step = next(core)
         stamp = step.k * h.period_ns
         h.spin_until(lambda: all(stamp in box for box in h.inbox.values()), "no step 4")
-        expected = dict(protocol.plant_messages(stamp, "robot1", step.robots[0]))
+        expected = dict(protocol.plant_messages(stamp, "robot1", step.robots[0], h.covariance))
         for name, box in h.inbox.items():
             assert box[stamp] == [expected[name.rsplit("/", 1)[1]]], name
         # Only bad commands from now on: the plant waits, then exits 3 naming its input.
@@ -261,7 +262,7 @@ def test_controller_rejects_bad_inputs_and_never_publishes_a_nan(tmp_path):
         core = iter(h.settings.stepper(link=wire.WireLink()))
 
         def inputs(step, stamp: int) -> dict[str, bytes]:
-            sample = dict(protocol.plant_messages(stamp, "robot1", step.robots[0]))
+            sample = dict(protocol.plant_messages(stamp, "robot1", step.robots[0], h.covariance))
             return {"odom": sample["odom"], "joint_states": sample["joint_states"],
                     "reference": wire.encode_reference(stamp, joint, step.references[0])}
 
@@ -364,9 +365,9 @@ def test_planner_rejects_bad_ground_truth_and_times_out_naming_it(tmp_path):
             truth[robots[-1]].publish(good[robots[-1]])
             h.spin_until(lambda s=stamp: all(s in h.inbox[f"/{r}/reference"] for r in robots),
                          f"no references for step {step.k}")
-            expected = dict(protocol.planner_messages(
-                stamp, robots, step.structure, step.references,
-                [(s.ground_truth.x, s.ground_truth.y) for s in step.robots], False))
+            expected = dict(protocol.PlannerMessages(h.settings).step(
+                step.k, stamp, step.structure, step.references,
+                [(stamp, s.ground_truth) for s in step.robots]))
             for r in robots:
                 assert h.inbox[f"/{r}/reference"][stamp] == [expected[f"/{r}/reference"]]
         # Step 3: robot2 sends only NaN: the planner waits, then exits 3 naming it.

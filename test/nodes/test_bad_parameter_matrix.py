@@ -78,6 +78,7 @@ RANGES: dict[str, tuple[dict[str, Any], list[Any]] | None] = {
     "scenario.time_mode": ({}, ["sometimes", ""]),
     "scenario.step_timeout": ({}, [0.0, -1.0]),
     "formation.marker_period": ({}, [-0.1]),
+    "formation.tf_period": ({}, [-0.01]),
     "graph.record": None,  # a bool
     "graph.start_timeout": ({}, [0.0, -1.0]),
     "graph.executor": ({}, ["multi_threaded"]),
