@@ -22,6 +22,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import InvalidHandle, RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -66,9 +67,10 @@ class FormationNode(Node):
         self._gate_started = time.monotonic()
         self._waiting_since = time.monotonic()
         self._waiting_for: Callable[[], str] | None = None
+        self._said_waiting = False
         self.lockstep = self.settings.scenario.time_mode == "lockstep"
         sc = self.settings.scenario
-        self.clock = proto.StepClock.from_periods(sc.control_period, sc.marker_period)
+        self.clock = proto.StepClock.of(sc)
         self.steps = sc.steps
         self.k = 0  # the lockstep step this node is at
 
@@ -145,6 +147,22 @@ class FormationNode(Node):
         """Full name of a topic of this node (wheel_torque_cmd -> /robot1/wheel_torque_cmd)."""
         return self.resolve_topic_name(name)
 
+    def publish(self, publisher: Publisher, data: bytes) -> bool:
+        """Publish ``data``; False (nothing sent) once the context is being shut down.
+
+        In real time a timer can fire while SIGINT shuts the context down: between a
+        ``context.ok()`` check and the publish, rcl then refuses ("publisher's context is
+        invalid"). That is the normal end of a real-time node, not an error, so it is ignored
+        here; the same error with the context still up is raised.
+        """
+        try:
+            publisher.publish(data)
+        except (RCLError, InvalidHandle):
+            if self.context.ok():
+                raise
+            return False
+        return True
+
     def waiting(self, describe: Callable[[], str] | None) -> None:
         """Say what the node now waits for (None: nothing); restarts the timeout clock."""
         self._waiting_for = describe
@@ -155,6 +173,9 @@ class FormationNode(Node):
         if not self.lockstep or self.exit_code is not None:
             return
         now = time.monotonic()
+        if not self._said_waiting:
+            self._said_waiting = True
+            self.say_what_it_waits_for()
         if not self._gate_open:
             if now - self._gate_started > self.settings.graph.start_timeout:
                 # Name the unmatched subscribers and the step-0 inputs not come (a publisher's
@@ -178,6 +199,20 @@ class FormationNode(Node):
                 EXIT_TIMEOUT, f"timed out after {timeout:g} s waiting for {self._waiting_for()}"
                 f"{self.rejects.summary()}"
             )
+
+    def say_what_it_waits_for(self) -> None:
+        """Log once, at the start of a lockstep run, which peers and inputs step 0 waits for
+        (a node started alone otherwise waits silently for graph.start_timeout)."""
+        if self.gate_open():
+            return
+        inputs = ", ".join(sorted({s.topic_name for s in self.subscriptions}))
+        missing = self.gate_missing()
+        first = self._waiting_for() if self._waiting_for else ""
+        self.get_logger().info(
+            f"lockstep: waiting up to {self.settings.graph.start_timeout:g} s for the peers: "
+            f"subscribers of {missing or 'nothing'}; publishers of {inputs or 'nothing'}"
+            f"{f'; first input {first}' if first else ''}"
+        )
 
     # -- ending ---------------------------------------------------------------------------
     def finish(self, publishers: Sequence[Publisher] = ()) -> None:

@@ -191,7 +191,7 @@ class CtcControllerNode(FormationNode):
             self.get_logger().error(self.not_finite(stamp, cmd), throttle_duration_sec=5.0)
             self.safe_stop(stamp)
             return
-        self.pub.publish(proto.controller_message(stamp, cmd)[1])
+        self.publish(self.pub, proto.controller_message(stamp, cmd)[1])
 
     def watchdog(self) -> None:
         """Real time: command zero torque while any input is older than graph.input_timeout."""
@@ -212,7 +212,7 @@ class CtcControllerNode(FormationNode):
             )
             self.stopped = True
         _, out = proto.controller_message(stamp, ControlOutput(0.0, 0.0, 0.0, 0.0))
-        self.pub.publish(out)
+        self.publish(self.pub, out)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -132,3 +132,26 @@ def test_realtime_keeps_sim_time_with_wall_time(tmp_path):
     finally:
         kill_all(str(cfg))
     assert not wait_gone(str(cfg))
+
+
+def test_realtime_ends_cleanly_and_without_clock(tmp_path):
+    """A normal real-time end (the planner ends, the launcher stops the others with SIGINT)
+    logs no exception: a timer that fires while the context shuts down publishes nothing. And
+    real time runs on the system clock: there is no /clock to record."""
+    cfg = unique_config(tmp_path, "circle")
+    try:
+        for i in range(3):
+            bag = tmp_path / f"rt{i}"
+            r = run_cli("launch", "--config", str(cfg), "-p", "scenario.time_mode:=realtime",
+                        "-p", "scenario.duration:=3", "--quiet", "--bag", str(bag))
+            assert r.returncode == 0, r.stderr
+            logs = sorted((bag / "logs").glob("*.log"))
+            assert logs
+            for log in logs:
+                text = log.read_text()
+                assert "Exception" not in text and "FATAL" not in text, (i, log.name, text)
+            topics = {topic for topic, _ in payloads(bag)}
+            assert "/robot1/odom" in topics and "/clock" not in topics
+    finally:
+        kill_all(str(cfg))
+    assert not wait_gone(str(cfg))

@@ -29,6 +29,7 @@ def test_plant_node_alone_gives_the_core_numbers(tmp_path):
     duration = 0.5
     settings, _ = load_settings(None, cfg, {"scenario.duration": duration})
     core = settings.stepper(link=wire.WireLink())
+    covariance = protocol.odom_covariance(settings.noise, settings.robot)
     plant = subprocess.Popen(
         [sys.executable, "-m", "ddmr_formation_ros.nodes.plant_node", "--ros-args",
          "-r", "__ns:=/robot1", "--params-file", str(cfg), "-p", f"scenario.duration:={duration}"],
@@ -59,7 +60,7 @@ def test_plant_node_alone_gives_the_core_numbers(tmp_path):
                 rclpy.spin_once(node, timeout_sec=0.05)
                 assert plant.poll() is None, plant.stdout.read()
                 assert time.monotonic() < deadline, f"no plant state for t={stamp}"
-            expected = dict(protocol.plant_messages(stamp, "robot1", step.robots[0]))
+            expected = dict(protocol.plant_messages(stamp, "robot1", step.robots[0], covariance))
             for name, box in inbox.items():
                 assert box.pop(stamp) == expected[name], f"{name} differs at step {step.k}"
             # Rules 2-3 (here): the core's torque for t_k goes back to the plant.
@@ -72,3 +73,20 @@ def test_plant_node_alone_gives_the_core_numbers(tmp_path):
             plant.kill()
         kill_all(str(cfg))
     assert not wait_gone(str(cfg))
+
+
+def test_plant_node_alone_says_what_it_waits_for(tmp_path):
+    """Started alone in lockstep, a node says at once (not only at its timeout) which peers it
+    waits for: the subscribers of its outputs and the publishers of its inputs."""
+    cfg = unique_config(tmp_path, "circle")
+    plant = subprocess.run(
+        [sys.executable, "-m", "ddmr_formation_ros.nodes.plant_node", "--ros-args",
+         "-r", "__ns:=/robot1", "--params-file", str(cfg), "-p", "graph.start_timeout:=2.0"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, timeout=60,
+    )
+    assert plant.returncode == 3, plant.stdout
+    said = [line for line in plant.stdout.splitlines() if "lockstep: waiting up to 2 s" in line]
+    assert len(said) == 1, plant.stdout
+    for topic in ("/robot1/ground_truth", "/robot1/odom", "/robot1/wheel_torque_cmd"):
+        assert topic in said[0], said[0]
+    assert "timed out after 2 s" in plant.stdout
