@@ -12,7 +12,7 @@ through yellow to red (``EDGE_ERROR_RED`` and more), and the desired shape (id 3
 a closed line).
 
 Every value comes from the step's inputs and the trails' history, so markers are as
-deterministic as the other topics; they are serialized with ``conversions.serialize``.
+deterministic as the other topics; they are encoded by ``wire.encode_marker_array``.
 """
 
 from __future__ import annotations
@@ -21,11 +21,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
-from geometry_msgs.msg import Point
-from std_msgs.msg import ColorRGBA
-from visualization_msgs.msg import Marker, MarkerArray
-
-from . import conversions as conv
+from . import wire
 from .core.formation import Formation, StructureState
 from .core.robot import RobotParams
 from .core.types import Pose2D
@@ -47,6 +43,12 @@ DESIRED: Rgba = (0.1, 0.8, 0.2, 0.9)
 X_AXIS: Rgba = (0.9, 0.1, 0.1, 1.0)
 Y_AXIS: Rgba = (0.1, 0.9, 0.1, 1.0)
 _SQRT_HALF = math.sqrt(0.5)
+
+
+class Marker:
+    """visualization_msgs/Marker's type constants used here."""
+
+    ARROW, SPHERE, CYLINDER, LINE_STRIP, LINE_LIST, TEXT_VIEW_FACING = 0, 2, 3, 4, 5, 9
 
 
 def error_colour(error: float) -> Rgba:
@@ -88,12 +90,10 @@ class FormationView:
         for i, (robot, pose) in enumerate(zip(self.robots, truth, strict=True)):
             out += self._robot(make, robot, pose, slots[i], self.actual[i], self.desired[i])
         out += self._formation(make, structure, slots, truth)
-        msg = MarkerArray()
-        msg.markers = out
-        return conv.serialize(msg)
+        return wire.encode_marker_array(out)
 
     def _robot(self, make: _MarkerMaker, ns: str, pose: Pose2D, slot: tuple[float, float],
-               actual: deque, desired: deque) -> list[Marker]:
+               actual: deque, desired: deque) -> list[wire.MarkerSpec]:
         r, b = self.params.wheel_radius, self.params.half_axle
         width = 0.4 * b  # wheel width drawn (m)
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
@@ -111,10 +111,8 @@ class FormationView:
             wx, wy = pose.x - side * b * s, pose.y + side * b * c
             out.append(make(ns, marker_id, Marker.CYLINDER, WHEEL, (wx, wy, r), wheel_q,
                             (2.0 * r, 2.0 * r, width)))
-        text = make(ns, 4, Marker.TEXT_VIEW_FACING, TEXT, (pose.x, pose.y, 2.0 * b + r),
-                    (0, 0, 0, 1), (0, 0, b))
-        text.text = ns
-        out.append(text)
+        out.append(make(ns, 4, Marker.TEXT_VIEW_FACING, TEXT, (pose.x, pose.y, 2.0 * b + r),
+                        (0, 0, 0, 1), (0, 0, b))._replace(text=ns))
         out.append(make(ns, 5, Marker.SPHERE, SLOT, (slot[0], slot[1], r), (0, 0, 0, 1),
                         (0.5 * b, 0.5 * b, 0.5 * b)))
         out.append(make.line(ns, 6, Marker.LINE_STRIP, ACTUAL, actual, 0.1 * b))
@@ -122,7 +120,8 @@ class FormationView:
         return out
 
     def _formation(self, make: _MarkerMaker, st: StructureState,
-                   slots: Sequence[tuple[float, float]], truth: Sequence[Pose2D]) -> list[Marker]:
+                   slots: Sequence[tuple[float, float]], truth: Sequence[Pose2D]
+                   ) -> list[wire.MarkerSpec]:
         b = self.params.half_axle
         out = []
         for marker_id, angle, colour in ((0, st.psi, X_AXIS), (1, st.psi + 0.5 * math.pi, Y_AXIS)):
@@ -137,36 +136,27 @@ class FormationView:
             colours += [colour, colour]
         edges = make.line("formation", 2, Marker.LINE_LIST, (1.0, 1.0, 1.0, 1.0), points,
                           0.1 * b)
-        edges.colors = [ColorRGBA(r=c[0], g=c[1], b=c[2], a=c[3]) for c in colours]
-        out.append(edges)
+        out.append(edges._replace(colours=tuple(colours)))
         out.append(make.line("formation", 3, Marker.LINE_STRIP, DESIRED,
                              [*slots, slots[0]] if slots else [], 0.05 * b))
         return out
 
 
 class _MarkerMaker:
-    """Markers of one stamp (int ns) in frame world, action ADD, no lifetime."""
+    """Markers of one stamp (int ns) in frame world."""
 
     def __init__(self, stamp: int) -> None:
-        self.stamp = conv.time_msg(stamp)
+        self.stamp = stamp
 
     def __call__(self, ns: str, marker_id: int, kind: int, colour: Rgba,
                  position: tuple[float, float, float], orientation: tuple[float, ...],
-                 scale: tuple[float, float, float]) -> Marker:
-        m = Marker()
-        m.header.stamp = self.stamp
-        m.header.frame_id = conv.WORLD_FRAME
-        m.ns, m.id, m.type, m.action = ns, marker_id, kind, Marker.ADD
-        p, q = m.pose.position, m.pose.orientation
-        p.x, p.y, p.z = (float(v) for v in position)
-        q.x, q.y, q.z, q.w = (float(v) for v in orientation)
-        m.scale.x, m.scale.y, m.scale.z = (float(v) for v in scale)
-        m.color.r, m.color.g, m.color.b, m.color.a = colour
-        return m
+                 scale: tuple[float, float, float]) -> wire.MarkerSpec:
+        pose = tuple(float(v) for v in (*position, *orientation))
+        return wire.MarkerSpec(self.stamp, wire.WORLD_FRAME, ns, marker_id, kind, pose,
+                               tuple(float(v) for v in scale), colour)
 
     def line(self, ns: str, marker_id: int, kind: int, colour: Rgba,
-             points: Sequence[tuple[float, float]], width: float) -> Marker:
+             points: Sequence[tuple[float, float]], width: float) -> wire.MarkerSpec:
         """A LINE_STRIP or LINE_LIST through ``points`` (m, z = 0) of this width (m)."""
         m = self(ns, marker_id, kind, colour, (0, 0, 0), (0, 0, 0, 1), (width, 0, 0))
-        m.points = [Point(x=float(x), y=float(y)) for x, y in points]
-        return m
+        return m._replace(points=tuple((float(x), float(y), 0.0) for x, y in points))

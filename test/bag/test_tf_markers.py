@@ -10,6 +10,7 @@ from rclpy.serialization import deserialize_message
 from rosbags.typesys import Stores, get_typestore
 from visualization_msgs.msg import MarkerArray
 
+from ddmr_formation_ros import conversions as conv
 from ddmr_formation_ros import protocol, wire
 from ddmr_formation_ros.core.types import Pose2D
 from ddmr_formation_ros.settings import load_settings
@@ -95,6 +96,8 @@ def test_markers_show_each_robot_its_slot_and_the_formation() -> None:
     first = dict(planner.step(0, 0, state, refs, truth))
     assert protocol.FORMATION_MARKERS not in dict(planner.step(1, 10**7, state, refs, truth))
     msg = deserialize_message(first[protocol.FORMATION_MARKERS], MarkerArray)
+    # wire's bytes are the canonical CDR of what rclpy decodes (rosbags' serializer, padding 0).
+    assert conv.serialize(msg) == first[protocol.FORMATION_MARKERS]
     by_ns: dict[str, list] = {}
     for m in msg.markers:
         by_ns.setdefault(m.ns, []).append(m)
