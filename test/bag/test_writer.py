@@ -14,11 +14,13 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from visualization_msgs.msg import MarkerArray
 
 from ddmr_formation_ros import conversions as conv
+from ddmr_formation_ros import wire
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.writer import BagWriter, qos_yaml
 from ddmr_formation_ros.core.types import Pose2D, SlotReference, WheelState
@@ -59,7 +61,12 @@ def sample_messages(k: int) -> list[tuple[str, str, Any]]:
         (
             "/formation/markers",
             "visualization_msgs/msg/MarkerArray",
-            conv.formation_markers(ns, [(0.0, 0.0), (1.0, 0.0), (0.5, 1.0)], [(0.1, 0.0)] * 3),
+            deserialize_message(wire.encode_marker_array([
+                wire.MarkerSpec(ns, "world", "robot1", 5, 4, (0, 0, 0, 0, 0, 0, 1), (0.02, 0, 0),
+                                (0.1, 0.8, 0.2, 0.9), ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))),
+                wire.MarkerSpec(ns, "world", "robot1", 4, 9, (1, 2, 0.3, 0, 0, 0, 1), (0, 0, 0.1),
+                                (1.0, 1.0, 1.0, 1.0), text="robot1"),
+            ]), MarkerArray),
         ),
     ]
 
