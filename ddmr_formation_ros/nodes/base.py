@@ -15,6 +15,7 @@ import array
 import math
 import os
 import re
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -26,6 +27,7 @@ from rclpy._rclpy_pybind11 import InvalidHandle, RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.signals import SignalHandlerOptions
 
 from .. import protocol as proto
 from ..core.errors import ParameterError
@@ -148,12 +150,12 @@ class FormationNode(Node):
         return self.resolve_topic_name(name)
 
     def publish(self, publisher: Publisher, data: bytes) -> bool:
-        """Publish ``data``; False (nothing sent) once the context is being shut down.
+        """Publish ``data``; False (nothing sent) once the context is shut down.
 
-        In real time a timer can fire while SIGINT shuts the context down: between a
-        ``context.ok()`` check and the publish, rcl then refuses ("publisher's context is
-        invalid"). That is the normal end of a real-time node, not an error, so it is ignored
-        here; the same error with the context still up is raised.
+        ``run_nodes`` ends its loop on SIGINT before it shuts the context down, so no timer of
+        its own runs then; a context shut down from elsewhere (``rclpy.shutdown`` by a host
+        process) makes rcl refuse the publish ("publisher's context is invalid"): that is an
+        end, not an error, and is ignored; the same error with the context up is raised.
         """
         try:
             publisher.publish(data)
@@ -319,12 +321,16 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
                args: Sequence[str] | None) -> int:
     apply_ros_defaults()
     try:
-        rclpy.init(args=args)
+        # SIGINT/SIGTERM only ask the loop below to stop: rclpy's own handler would shut the
+        # context down under a timer that is about to publish (rcl then refuses the publish
+        # and the executor logs it as FATAL). Here the loop ends first, then the shutdown.
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl refuses the command line, e.g. a malformed --params-file
         print(f"error: {rcl_reason(exc)}", file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
     nodes: list[FormationNode] = []
     executor = None
+    stop = _StopRequest()
     try:
         try:
             for factory in factories:
@@ -336,7 +342,7 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
         for node in nodes:
             executor.add_node(node)
         running = list(nodes)
-        while running and rclpy.ok():
+        while running and rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.05)
             for node in running:
                 node.check_timeouts()
@@ -349,7 +355,8 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
                 n.keeps_time for n in running
             ):
                 running = []  # the time keeper ended the real-time run
-        if running:
+        if running or stop.requested:
+            # Being stopped is how a real-time plant or controller normally ends.
             return EXIT_OK if not nodes[0].lockstep else EXIT_INTERRUPTED
         for node in nodes:
             node.wait_acknowledged()
@@ -358,12 +365,31 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
         # Being stopped is how a real-time plant or controller normally ends.
         return EXIT_OK if nodes and not nodes[0].lockstep else EXIT_INTERRUPTED
     finally:
+        stop.restore()
         if executor is not None:
             executor.shutdown()
         for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+
+
+class _StopRequest:
+    """SIGINT and SIGTERM set ``requested`` (the run loop then ends) instead of interrupting."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous = {s: signal.signal(s, self._request) for s in self.SIGNALS}
+
+    def _request(self, signum: int, frame: object) -> None:
+        self.requested = True
+
+    def restore(self) -> None:
+        """Put the previous handlers back."""
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
 
 
 def finite(*values: float) -> bool:
