@@ -3,7 +3,7 @@
 The lockstep graph moves about 18 messages per 10 ms step, and building rclpy message objects
 and (de)serializing them costs more than the physics. This module writes and reads the
 serialized form (little-endian XCDR1, what rmw_fastrtps puts on the wire and rosbag2 stores)
-of the five message types the nodes exchange, with one precompiled ``struct`` layout per
+of the message types the nodes exchange (and /tf), with one precompiled ``struct`` layout per
 message shape. The bytes decode (in rclpy, rosbags and mcap-ros2) to exactly the message that
 ``rclpy.serialization.serialize_message`` would encode, and equal its bytes except that padding
 is always zero (rclpy leaves whatever was in its buffer in padding bytes, and appends stray
@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Sequence
 from functools import lru_cache
+from typing import NamedTuple
 
 from .core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
 
@@ -82,6 +84,20 @@ def _yaw_quaternion(yaw: float) -> tuple[float, float]:
 
 
 # -------------------------------------------------------------------------------- Odometry
+Covariance = tuple[float, ...]
+"""A row-major 6x6 covariance (36 values) over (x, y, z, rotation about x, y, z)."""
+
+ZERO_COVARIANCE: Covariance = (0.0,) * 36
+
+
+def diagonal_covariance(diagonal: tuple[float, float, float, float, float, float]) -> Covariance:
+    """The 36 values of the 6x6 covariance with this diagonal, zero elsewhere."""
+    out = [0.0] * 36
+    for i, value in enumerate(diagonal):
+        out[7 * i] = float(value)
+    return tuple(out)
+
+
 @lru_cache(maxsize=64)
 def _odometry_layout(frame: str, child: str) -> tuple[struct.Struct, tuple]:
     lay = _Layout()
@@ -90,22 +106,30 @@ def _odometry_layout(frame: str, child: str) -> tuple[struct.Struct, tuple]:
     lay.string(frame)
     lay.string(child)
     lay.prim("d", 8, 7)  # pose.pose: position xyz, orientation xyzw
-    lay.zeros(8, 36)  # pose.covariance
+    lay.prim("d", 8, 36)  # pose.covariance
     lay.prim("d", 8, 6)  # twist.twist: linear xyz, angular xyz
-    lay.zeros(8, 36)  # twist.covariance
+    lay.prim("d", 8, 36)  # twist.covariance
     return lay.compile(), (*_str(frame), *_str(child))
 
 
-def encode_odometry(stamp: int, child_frame: str, pose: Pose2D, frame: str = WORLD_FRAME) -> bytes:
+def encode_odometry(
+    stamp: int,
+    child_frame: str,
+    pose: Pose2D,
+    frame: str = WORLD_FRAME,
+    pose_covariance: Covariance = ZERO_COVARIANCE,
+    twist_covariance: Covariance = ZERO_COVARIANCE,
+) -> bytes:
     """nav_msgs/Odometry: pose of A in ``frame`` (z = 0, yaw as quaternion about z), twist in
-    the child frame: linear.x = v (m/s), angular.z = omega (rad/s); covariances zero."""
+    the child frame: linear.x = v (m/s), angular.z = omega (rad/s); the covariances as given
+    (36 values each, m^2, rad^2, (m/s)^2, (rad/s)^2; zero by default)."""
     st, (lf, f, lc, c) = _odometry_layout(frame, child_frame)
     sec, nsec = divmod(stamp, _NS)
     qz, qw = _yaw_quaternion(pose.yaw)
     return st.pack(
         ENCAPSULATION, sec, nsec, lf, f, lc, c,
-        pose.x, pose.y, 0.0, 0.0, 0.0, qz, qw,
-        pose.v, 0.0, 0.0, 0.0, 0.0, pose.omega,
+        pose.x, pose.y, 0.0, 0.0, 0.0, qz, qw, *pose_covariance,
+        pose.v, 0.0, 0.0, 0.0, 0.0, pose.omega, *twist_covariance,
     )
 
 
@@ -219,6 +243,134 @@ def encode_time_reference(stamp: int, time_ref: int, source: str) -> bytes:
     """sensor_msgs/TimeReference: header.stamp = stamp, time_ref (both ns), source."""
     st, (ls, s) = _time_reference_layout(source)
     return st.pack(ENCAPSULATION, *divmod(stamp, _NS), *_EMPTY, *divmod(time_ref, _NS), ls, s)
+
+
+# ------------------------------------------------------------------------------- TFMessage
+class FrameTransform(NamedTuple):
+    """One geometry_msgs/TransformStamped: where frame ``child`` is in frame ``parent`` at
+    ``stamp`` (int ns): translation (x, y, z) in m, rotation by ``yaw`` (rad) about z."""
+
+    stamp: int
+    parent: str
+    child: str
+    x: float
+    y: float
+    z: float
+    yaw: float
+
+
+@lru_cache(maxsize=64)
+def _tf_layout(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, tuple]:
+    lay = _Layout()
+    lay.prim("I", 4)  # transforms count
+    strings = []
+    for parent, child in frames:
+        lay.prim("i", 4)
+        lay.prim("I", 4)  # header.stamp
+        lay.string(parent)  # header.frame_id
+        lay.string(child)  # child_frame_id
+        lay.prim("d", 8, 7)  # transform: translation xyz, rotation xyzw
+        strings.append((*_str(parent), *_str(child)))
+    return lay.compile(), tuple(strings)
+
+
+def encode_tf(transforms: Sequence[FrameTransform]) -> bytes:
+    """tf2_msgs/TFMessage of these transforms, in this order (each with its own stamp)."""
+    st, strings = _tf_layout(tuple((t.parent, t.child) for t in transforms))
+    values: list = [ENCAPSULATION, len(transforms)]
+    for t, names in zip(transforms, strings, strict=True):
+        qz, qw = _yaw_quaternion(t.yaw)
+        values += (*divmod(t.stamp, _NS), *names, t.x, t.y, t.z, 0.0, 0.0, qz, qw)
+    return st.pack(*values)
+
+
+# ----------------------------------------------------------------------------- MarkerArray
+class MarkerSpec(NamedTuple):
+    """One visualization_msgs/Marker, action ADD, no lifetime, not frame locked, no texture or
+    mesh: ``kind`` is the marker type (ARROW = 0 ...); pose (x, y, z, qx, qy, qz, qw) m; scale
+    (m); colour and per-point colours RGBA in [0, 1]; points (x, y, z) m; text."""
+
+    stamp: int
+    frame: str
+    ns: str
+    marker_id: int
+    kind: int
+    pose: tuple[float, float, float, float, float, float, float]
+    scale: tuple[float, float, float]
+    colour: tuple[float, float, float, float]
+    points: tuple[tuple[float, float, float], ...] = ()
+    colours: tuple[tuple[float, float, float, float], ...] = ()
+    text: str = ""
+
+
+def encode_marker_array(markers: Sequence[MarkerSpec]) -> bytes:
+    """visualization_msgs/MarkerArray of these markers, in this order (see MarkerSpec)."""
+    out = [ENCAPSULATION, _U32.pack(len(markers))]
+    pos = 4  # offset after the encapsulation header
+    for m in markers:
+        pos = _marker(out, pos, m)
+    out.append(b"\x00" * (-pos % 4))
+    return b"".join(out)
+
+
+def _pad(out: list[bytes], pos: int, n: int) -> int:
+    pad = -pos % n
+    if pad:
+        out.append(b"\x00" * pad)
+    return pos + pad
+
+
+def _put_string(out: list[bytes], pos: int, text: str) -> int:
+    raw = text.encode() + b"\x00"
+    pos = _pad(out, pos, 4)
+    out.append(_U32.pack(len(raw)) + raw)
+    return pos + 4 + len(raw)
+
+
+def _marker(out: list[bytes], pos: int, m: MarkerSpec) -> int:
+    """Append one marker's CDR at offset ``pos`` (from after the encapsulation); new offset."""
+    pos = _pad(out, pos, 4)
+    out.append(_TIME.pack(*divmod(m.stamp, _NS)))
+    pos = _put_string(out, pos + 8, m.frame)
+    pos = _put_string(out, pos, m.ns)
+    pos = _pad(out, pos, 4)
+    # id, type, action (12 bytes), then the doubles aligned to 8.
+    out.append(_IDS.pack(m.marker_id, m.kind, 0))
+    pos = _pad(out, pos + 12, 8)
+    out.append(_POSE_SCALE_COLOUR.pack(*m.pose, *m.scale, *m.colour, 0, 0, False))
+    pos += _POSE_SCALE_COLOUR.size
+    pos = _pad(out, pos, 4)
+    out.append(_U32.pack(len(m.points)))
+    pos += 4
+    if m.points:
+        pos = _pad(out, pos, 8)
+        out.append(struct.pack(f"<{3 * len(m.points)}d", *(v for p in m.points for v in p)))
+        pos += 24 * len(m.points)
+    pos = _pad(out, pos, 4)
+    out.append(_U32.pack(len(m.colours)))
+    pos += 4
+    if m.colours:
+        out.append(struct.pack(f"<{4 * len(m.colours)}f", *(v for c in m.colours for v in c)))
+        pos += 16 * len(m.colours)
+    pos = _put_string(out, pos, "")  # texture_resource
+    pos = _pad(out, pos, 4)
+    out.append(_TIME.pack(0, 0))  # texture.header.stamp
+    pos = _put_string(out, pos + 8, "")  # texture.header.frame_id
+    pos = _put_string(out, pos, "")  # texture.format
+    for _ in range(2):  # texture.data, uv_coordinates: empty
+        pos = _pad(out, pos, 4)
+        out.append(_U32.pack(0))
+        pos += 4
+    pos = _put_string(out, pos, m.text)
+    pos = _put_string(out, pos, "")  # mesh_resource
+    pos = _put_string(out, pos, "")  # mesh_file.filename
+    pos = _pad(out, pos, 4)
+    out.append(_U32.pack(0) + b"\x00")  # mesh_file.data empty, mesh_use_embedded_materials
+    return pos + 5
+
+
+_IDS = struct.Struct("<3i")  # id, type, action (ADD)
+_POSE_SCALE_COLOUR = struct.Struct("<10d4fiI?")  # pose, scale, color, lifetime, frame_locked
 
 
 # ---------------------------------------------------------------------------------- reading
@@ -424,6 +576,32 @@ def decode_reference(data: bytes, joint: str | None = None) -> tuple[int, SlotRe
     _finite(what, _REF_FIELDS, (tx, ty, qx, qy, qz, qw, vx, vy, wz, ax, ay, az))
     theta = _yaw(qx, qy, qz, qw, what, "transforms[0].rotation")
     return stamp, SlotReference(tx, ty, theta, vx, vy, wz, ax, ay, az)
+
+
+_TF_FIELDS = ("translation.x", "translation.y", "translation.z", "rotation.x", "rotation.y",
+              "rotation.z", "rotation.w")
+
+
+def decode_tf(data: bytes) -> list[FrameTransform]:
+    """The transforms of a serialized tf2_msgs/TFMessage (yaw of each rotation; the encoder
+    writes rotations about z only); WireError naming a bad field."""
+    what = "TFMessage"
+    r = _Reader(data, what)
+    n = r.u32()
+    if n > 4096:
+        raise WireError(f"{what}: field 'transforms' has {n} entries")
+    out = []
+    for i in range(n):
+        sec, nsec = r.unpack(_TIME, 4)
+        if nsec >= _NS:
+            raise WireError(f"{what}: field 'transforms[{i}].header.stamp.nanosec' is {nsec}")
+        parent, child = r.string(), r.string()
+        values = r.doubles(7)
+        _finite(what, tuple(f"transforms[{i}].transform.{f}" for f in _TF_FIELDS), values)
+        x, y, z, qx, qy, qz, qw = values
+        yaw = _yaw(qx, qy, qz, qw, what, f"transforms[{i}].transform.rotation")
+        out.append(FrameTransform(sec * _NS + nsec, parent, child, x, y, z, yaw))
+    return out
 
 
 class WireLink:

@@ -15,6 +15,7 @@ import array
 import math
 import os
 import re
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -22,9 +23,11 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import InvalidHandle, RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.signals import SignalHandlerOptions
 
 from .. import protocol as proto
 from ..core.errors import ParameterError
@@ -66,9 +69,10 @@ class FormationNode(Node):
         self._gate_started = time.monotonic()
         self._waiting_since = time.monotonic()
         self._waiting_for: Callable[[], str] | None = None
+        self._said_waiting = False
         self.lockstep = self.settings.scenario.time_mode == "lockstep"
         sc = self.settings.scenario
-        self.clock = proto.StepClock.from_periods(sc.control_period, sc.marker_period)
+        self.clock = proto.StepClock.of(sc)
         self.steps = sc.steps
         self.k = 0  # the lockstep step this node is at
 
@@ -145,6 +149,22 @@ class FormationNode(Node):
         """Full name of a topic of this node (wheel_torque_cmd -> /robot1/wheel_torque_cmd)."""
         return self.resolve_topic_name(name)
 
+    def publish(self, publisher: Publisher, data: bytes) -> bool:
+        """Publish ``data``; False (nothing sent) once the context is shut down.
+
+        ``run_nodes`` ends its loop on SIGINT before it shuts the context down, so no timer of
+        its own runs then; a context shut down from elsewhere (``rclpy.shutdown`` by a host
+        process) makes rcl refuse the publish ("publisher's context is invalid"): that is an
+        end, not an error, and is ignored; the same error with the context up is raised.
+        """
+        try:
+            publisher.publish(data)
+        except (RCLError, InvalidHandle):
+            if self.context.ok():
+                raise
+            return False
+        return True
+
     def waiting(self, describe: Callable[[], str] | None) -> None:
         """Say what the node now waits for (None: nothing); restarts the timeout clock."""
         self._waiting_for = describe
@@ -155,6 +175,9 @@ class FormationNode(Node):
         if not self.lockstep or self.exit_code is not None:
             return
         now = time.monotonic()
+        if not self._said_waiting:
+            self._said_waiting = True
+            self.say_what_it_waits_for()
         if not self._gate_open:
             if now - self._gate_started > self.settings.graph.start_timeout:
                 # Name the unmatched subscribers and the step-0 inputs not come (a publisher's
@@ -178,6 +201,20 @@ class FormationNode(Node):
                 EXIT_TIMEOUT, f"timed out after {timeout:g} s waiting for {self._waiting_for()}"
                 f"{self.rejects.summary()}"
             )
+
+    def say_what_it_waits_for(self) -> None:
+        """Log once, at the start of a lockstep run, which peers and inputs step 0 waits for
+        (a node started alone otherwise waits silently for graph.start_timeout)."""
+        if self.gate_open():
+            return
+        inputs = ", ".join(sorted({s.topic_name for s in self.subscriptions}))
+        missing = self.gate_missing()
+        first = self._waiting_for() if self._waiting_for else ""
+        self.get_logger().info(
+            f"lockstep: waiting up to {self.settings.graph.start_timeout:g} s for the peers: "
+            f"subscribers of {missing or 'nothing'}; publishers of {inputs or 'nothing'}"
+            f"{f'; first input {first}' if first else ''}"
+        )
 
     # -- ending ---------------------------------------------------------------------------
     def finish(self, publishers: Sequence[Publisher] = ()) -> None:
@@ -284,12 +321,16 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
                args: Sequence[str] | None) -> int:
     apply_ros_defaults()
     try:
-        rclpy.init(args=args)
+        # SIGINT/SIGTERM only ask the loop below to stop: rclpy's own handler would shut the
+        # context down under a timer that is about to publish (rcl then refuses the publish
+        # and the executor logs it as FATAL). Here the loop ends first, then the shutdown.
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl refuses the command line, e.g. a malformed --params-file
         print(f"error: {rcl_reason(exc)}", file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
     nodes: list[FormationNode] = []
     executor = None
+    stop = _StopRequest()
     try:
         try:
             for factory in factories:
@@ -301,7 +342,7 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
         for node in nodes:
             executor.add_node(node)
         running = list(nodes)
-        while running and rclpy.ok():
+        while running and rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.05)
             for node in running:
                 node.check_timeouts()
@@ -314,7 +355,8 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
                 n.keeps_time for n in running
             ):
                 running = []  # the time keeper ended the real-time run
-        if running:
+        if running or stop.requested:
+            # Being stopped is how a real-time plant or controller normally ends.
             return EXIT_OK if not nodes[0].lockstep else EXIT_INTERRUPTED
         for node in nodes:
             node.wait_acknowledged()
@@ -323,12 +365,31 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
         # Being stopped is how a real-time plant or controller normally ends.
         return EXIT_OK if nodes and not nodes[0].lockstep else EXIT_INTERRUPTED
     finally:
+        stop.restore()
         if executor is not None:
             executor.shutdown()
         for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+
+
+class _StopRequest:
+    """SIGINT and SIGTERM set ``requested`` (the run loop then ends) instead of interrupting."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous = {s: signal.signal(s, self._request) for s in self.SIGNALS}
+
+    def _request(self, signum: int, frame: object) -> None:
+        self.requested = True
+
+    def restore(self) -> None:
+        """Put the previous handlers back."""
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
 
 
 def finite(*values: float) -> bool:

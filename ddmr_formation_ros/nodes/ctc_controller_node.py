@@ -197,7 +197,7 @@ class CtcControllerNode(FormationNode):
             self.get_logger().error(self.not_finite(stamp, cmd), throttle_duration_sec=5.0)
             self.safe_stop(stamp)
             return
-        self.pub.publish(proto.controller_message(stamp, cmd)[1])
+        self.publish(self.pub, proto.controller_message(stamp, cmd)[1])
 
     def watchdog(self) -> None:
         """Real time: command zero torque while any input is older than graph.input_timeout."""
@@ -220,7 +220,7 @@ class CtcControllerNode(FormationNode):
             else:  # the start: the first reference is on its way
                 self.get_logger().info(f"waiting for {missing}: zero torque until they come")
             self.stopped = True
-        self.pub.publish(proto.stop_message(stamp)[1])
+        self.publish(self.pub, proto.stop_message(stamp)[1])
 
 
 def main(args: list[str] | None = None) -> None:
