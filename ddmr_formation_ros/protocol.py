@@ -94,10 +94,11 @@ def odom_consumers(mode: str, robots: Sequence[str], robot: str) -> int:
     return 1 + sum(1 for r in robots if sbc_leader(mode, robots, r) == robot)
 
 
-def all_topics(robots: Sequence[str]) -> list[tuple[str, str]]:
-    """Every (topic, type) of a graph with these robots, in a fixed order."""
+def all_topics(robots: Sequence[str], lockstep: bool = True) -> list[tuple[str, str]]:
+    """Every (topic, type) of a graph with these robots, in a fixed order (a real-time graph
+    runs on the system clock: it has no /clock)."""
     out = [(robot_topic(r, n), t) for r in robots for n, t in ROBOT_TOPICS.items()]
-    return out + list(GRAPH_TOPICS.items())
+    return out + [(t, m) for t, m in GRAPH_TOPICS.items() if lockstep or t != CLOCK_TOPIC]
 
 
 @dataclass(frozen=True, slots=True)

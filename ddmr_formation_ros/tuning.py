@@ -188,6 +188,13 @@ def study(grid: dict[str, Sequence[float]] = GRID, show_progress: bool = True
     return rows
 
 
+def read_csv(path: Path) -> list[dict[str, float | bool]]:
+    """Rows written by :func:`write_csv` (floats, and delay_stable as a bool)."""
+    with path.open(newline="") as f:
+        return [{k: (v == "True") if k == "delay_stable" else float(v) for k, v in row.items()}
+                for row in csv.DictReader(f)]
+
+
 def write_csv(rows: Sequence[dict[str, float | bool]], path: Path) -> None:
     """The study's rows as CSV (floats in full precision)."""
     with path.open("w", newline="") as f:
@@ -205,7 +212,7 @@ def plot_tradeoff(rows: Sequence[dict[str, float | bool]], path: Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.6), dpi=150)
+    fig, ax = plt.subplots(figsize=(6.4, 5.2), dpi=150)
     for label, marker, colour in (("raw", "s", "tab:red"), ("ekf", "o", "tab:blue")):
         for stable in (True, False):
             pts = [r for r in rows if bool(r["delay_stable"]) == stable
@@ -223,15 +230,21 @@ def plot_tradeoff(rows: Sequence[dict[str, float | bool]], path: Path,
                 x, y = float(r["torque_change_ekf"]), float(r["mse_ekf"])
                 ax.annotate(f"{name}\nK={g.outer_gain[0]:g}, kp={g.kp:g}, kd={g.kd:g}", (x, y),
                             xytext=(12, -18), textcoords="offset points", fontsize=7,
+                            bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "lw": 0.5},
                             arrowprops={"arrowstyle": "-", "lw": 0.6})
     ax.axvline(0.05, color="0.4", lw=0.8, ls="--")
     ax.axhline(1e-6, color="0.4", lw=0.8, ls=":")
+    ax.text(0.052, 0.02, "torque-change target", transform=ax.get_xaxis_transform(),
+            fontsize=7, color="0.3")
+    ax.text(0.99, 1.1e-6, "MSE target", transform=ax.get_yaxis_transform(), ha="right",
+            fontsize=7, color="0.3")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("worst RMS step-to-step torque change (N m)")
     ax.set_ylabel("worst whole-run MSE, e_x or e_y (m²)")
     ax.set_title("eight_disturbed, 30 s: tracking against smoothness", fontsize=10)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2,
+              frameon=False)
     ax.grid(True, which="major", lw=0.4, alpha=0.5)
     fig.tight_layout()
     fig.savefig(path)

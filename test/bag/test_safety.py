@@ -132,11 +132,15 @@ def test_zstd_chunks_are_readable_and_smaller(tmp_path: Path, plain: Path) -> No
 def test_chunks_are_bounded(plain: Path) -> None:
     with (plain / "plain_0.mcap").open("rb") as f:
         summary = make_reader(f).get_summary()
+        largest = max(len(m.data) for _, _, m in make_reader(f).iter_messages())
     assert summary is not None
     sizes = [c.uncompressed_size for c in summary.chunk_indexes]
     assert len(sizes) > 5
-    # Closed at the first message that reaches the size (a message is < 1 KiB here).
-    assert all(DEFAULT_CHUNK_SIZE <= s < DEFAULT_CHUNK_SIZE + 4096 for s in sizes[:-1])
+    # Closed at the first message that reaches the size: at most one message record (its
+    # payload and a 31-byte record header) past it. The marker arrays are the largest
+    # messages here (about 12 KiB with the robots' bodies and trails).
+    assert largest < 64 * 1024
+    assert all(DEFAULT_CHUNK_SIZE <= s < DEFAULT_CHUNK_SIZE + largest + 31 for s in sizes[:-1])
 
 
 @pytest.mark.parametrize(

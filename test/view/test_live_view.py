@@ -227,7 +227,7 @@ def test_graph_ran_to_its_end(outcome):
 def test_every_graph_topic_advertised_with_schema(outcome):
     robots = ("robot1", "robot2", "robot3")
     for client in (outcome.main, outcome.early):
-        for topic, msgtype in proto.all_topics(robots):
+        for topic, msgtype in proto.all_topics(robots, lockstep=False):
             ch = client.by_topic[topic]
             assert ch["schemaName"] == msgtype
             assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
