@@ -68,6 +68,13 @@ def run_cli(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
                           cwd=REPO, stdin=subprocess.DEVNULL)
 
 
+def run_ok(*args: str) -> str:
+    """Run ``ddmr-formation ARGS``; it must exit 0. Returns its stdout."""
+    proc = run_cli(*args)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
 def payloads(bag: Path) -> dict[tuple[str, int], bytes]:
     """Every message of a bag keyed by (topic, log time)."""
     out = {}

@@ -27,7 +27,6 @@ SIGINT or SIGTERM before the end.
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -61,6 +60,7 @@ from ..bag.player import (
 )
 from ..bag.reader import open_bag
 from ..ros_env import apply_ros_defaults
+from .base import StopRequest
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 
@@ -312,12 +312,7 @@ def run_player(options: PlayOptions | None = None, args: list[str] | None = None
     Raises:
         BagError: bad input (after ROS is shut down again), for the caller to print.
     """
-    stop = {"requested": False}
-
-    def request_stop(signum: int, frame: Any) -> None:
-        stop["requested"] = True
-
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest()
     apply_ros_defaults()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: BagPlayerNode | None = None
@@ -327,7 +322,7 @@ def run_player(options: PlayOptions | None = None, args: list[str] | None = None
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         with Keyboard() as keyboard:
-            return node.play(executor, keyboard, lambda: stop["requested"])
+            return node.play(executor, keyboard, lambda: stop.requested)
     finally:
         if executor is not None:
             executor.shutdown()
@@ -335,8 +330,7 @@ def run_player(options: PlayOptions | None = None, args: list[str] | None = None
             node.destroy_node()
         with suppress(Exception):
             rclpy.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        stop.restore()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import importlib
 import os
 import re
-import signal
 import struct
 import sys
 import time
@@ -33,6 +32,7 @@ from .. import protocol as proto
 from ..bag.errors import BagError
 from ..bag.writer import DEFAULT_CHUNK_SIZE, BagWriter, check_options, qos_yaml
 from ..ros_env import apply_ros_defaults
+from .base import StopRequest
 
 _TIME = struct.Struct("<iI")
 # Offset of the first builtin_interfaces/Time in the CDR payload, after the 4-byte encapsulation
@@ -210,13 +210,7 @@ def main(args: list[str] | None = None) -> None:
 def _main(args: list[str] | None) -> None:
     apply_ros_defaults()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"requested": False}
-
-    def request_stop(signum, frame) -> None:
-        stop["requested"] = True
-
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
+    stop = StopRequest()
     try:
         node = BagRecorderNode()
     except BagError as exc:
@@ -230,7 +224,7 @@ def _main(args: list[str] | None) -> None:
         # and taking every 2 ms whatever has arrived costs a fraction of waking up per message.
         # The executor only serves the node's parameter services between polls.
         next_discovery = 0.0
-        while not stop["requested"]:
+        while not stop.requested:
             if node.drain() == 0:
                 time.sleep(0.002)
             now = time.monotonic()

@@ -330,7 +330,7 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
         return EXIT_BAD_INPUT
     nodes: list[FormationNode] = []
     executor = None
-    stop = _StopRequest()
+    stop = StopRequest()
     try:
         try:
             for factory in factories:
@@ -374,8 +374,13 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
             rclpy.shutdown()
 
 
-class _StopRequest:
-    """SIGINT and SIGTERM set ``requested`` (the run loop then ends) instead of interrupting."""
+class StopRequest:
+    """SIGINT and SIGTERM set ``requested`` (the run loop then ends) instead of interrupting.
+
+    Every process of the graph that runs its own loop (nodes, recorder, player, view) takes
+    the signals so, with rclpy's own handler off (``SignalHandlerOptions.NO``): rclpy's would
+    shut the context down under a running callback. Use it as a context manager, or call
+    :meth:`restore` when done."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -390,6 +395,12 @@ class _StopRequest:
         """Put the previous handlers back."""
         for s, handler in self._previous.items():
             signal.signal(s, handler)
+
+    def __enter__(self) -> StopRequest:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.restore()
 
 
 def finite(*values: float) -> bool:

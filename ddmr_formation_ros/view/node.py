@@ -22,7 +22,6 @@ Usage: ``python -m ddmr_formation_ros.view.node [[HOST:]PORT] [--ros-args ...]``
 
 from __future__ import annotations
 
-import signal
 import sys
 from typing import Any
 
@@ -37,6 +36,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from ..bag.errors import BagError
 from ..bag.writer import message_definition
 from ..nodes.bag_recorder_node import message_class
+from ..nodes.base import StopRequest
 from ..ros_env import apply_ros_defaults
 from .address import AddressError, ViewAddress, parse_address
 from .process import READY_PREFIX
@@ -151,12 +151,7 @@ def run_view(address: ViewAddress, args: list[str] | None = None) -> int:
     Raises:
         AddressError: the server cannot listen on ``address`` (after ROS is shut down).
     """
-    stop = {"requested": False}
-
-    def request_stop(signum: int, frame: Any) -> None:
-        stop["requested"] = True
-
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest()
     apply_ros_defaults()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: ViewNode | None = None
@@ -166,7 +161,7 @@ def run_view(address: ViewAddress, args: list[str] | None = None) -> int:
         executor.add_node(node)
         print(f"{READY_PREFIX}{node.url} (Foxglove WebSocket, subprotocol foxglove.sdk.v1)",
               flush=True)
-        while not stop["requested"]:
+        while not stop.requested:
             executor.spin_once(timeout_sec=0.1)
         return EXIT_OK
     finally:
@@ -175,8 +170,7 @@ def run_view(address: ViewAddress, args: list[str] | None = None) -> int:
             node.close()
             node.destroy_node()
         rclpy.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        stop.restore()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -6,29 +6,14 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from support import run_cli, run_ok
 
 from ddmr_formation_ros.bag.writer import BagWriter
-
-CLI = str(Path(sys.executable).with_name("ddmr-formation"))
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, AMENT_PREFIX_PATH=sys.prefix)
-    return subprocess.run([CLI, *args], capture_output=True, text=True, env=env, timeout=120,
-                          check=False)
-
-
-def ok(*args: str) -> str:
-    proc = run_cli(*args)
-    assert proc.returncode == 0, proc.stderr
-    return proc.stdout
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess, *words: str) -> None:
@@ -54,7 +39,7 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = {}
     for name, scenario in (("circle", "circle"), ("eight", "eight_disturbed")):
         out[name] = root / name
-        ok("simulate", "--scenario", scenario, "--duration", "0.3", "--out", str(out[name]),
+        run_ok("simulate", "--scenario", scenario, "--duration", "0.3", "--out", str(out[name]),
            "--quiet")
     out["chatter"] = root / "chatter"
     with BagWriter(out["chatter"]) as bag:
@@ -64,7 +49,7 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def test_info_text_and_json(bags: dict[str, Path]) -> None:
-    text = ok("info", str(bags["circle"]))
+    text = run_ok("info", str(bags["circle"]))
     lines = text.splitlines()
     assert lines[0].startswith("Files:             circle_0.mcap (")
     assert "Storage id:        mcap" in lines and "ROS Distro:        jazzy" in lines
@@ -74,23 +59,23 @@ def test_info_text_and_json(bags: dict[str, Path]) -> None:
     assert any(x.endswith("Topic: /robot2/reference | Type: "
                           "trajectory_msgs/msg/MultiDOFJointTrajectory | Count: 31 | "
                           "Serialization Format: cdr") for x in topic_lines)
-    info = json.loads(ok("info", str(bags["circle"]), "--json"))
+    info = json.loads(run_ok("info", str(bags["circle"]), "--json"))
     assert info["duration"] == {"ns": 300_000_000, "s": 0.3}
     assert info["start"]["ns"] == 0 and info["end"]["s"] == 0.3
     assert len(info["topics"]) == len(topic_lines)
     assert info["message_count"] == sum(t["count"] for t in info["topics"])
     assert info["size"] == (bags["circle"] / "circle_0.mcap").stat().st_size
-    single = json.loads(ok("info", str(bags["circle"] / "circle_0.mcap"), "--json"))
+    single = json.loads(run_ok("info", str(bags["circle"] / "circle_0.mcap"), "--json"))
     assert single["topics"] == info["topics"] and single["message_count"] == info["message_count"]
-    other = json.loads(ok("info", str(bags["chatter"]), "--json"))  # not one of our bags
+    other = json.loads(run_ok("info", str(bags["chatter"]), "--json"))  # not one of our bags
     assert other["topics"] == [{"name": "/chatter", "type": "std_msgs/msg/String", "count": 1,
                                 "serialization_format": "cdr"}]
 
 
 def test_metrics_compare(bags: dict[str, Path]) -> None:
-    a = json.loads(ok("metrics", str(bags["circle"]), "--json"))
-    b = json.loads(ok("metrics", str(bags["eight"]), "--json"))
-    both = json.loads(ok("metrics", str(bags["circle"]), "--compare", str(bags["eight"]),
+    a = json.loads(run_ok("metrics", str(bags["circle"]), "--json"))
+    b = json.loads(run_ok("metrics", str(bags["eight"]), "--json"))
+    both = json.loads(run_ok("metrics", str(bags["circle"]), "--compare", str(bags["eight"]),
                          "--json"))
     assert both["a"] == {"bag": str(bags["circle"]), **a}
     assert both["b"] == {"bag": str(bags["eight"]), **b}
@@ -98,7 +83,7 @@ def test_metrics_compare(bags: dict[str, Path]) -> None:
         for key in ("mse_x", "mse_y", "max_abs_error", "rmse"):
             want = b["robots"][robot][key] / a["robots"][robot][key]
             assert both["ratio"]["robots"][robot][key] == pytest.approx(want, rel=1e-12)
-    table = ok("metrics", str(bags["circle"]), "--compare", str(bags["eight"]))
+    table = run_ok("metrics", str(bags["circle"]), "--compare", str(bags["eight"]))
     assert table.splitlines()[:2] == [f"A: {bags['circle']}", f"B: {bags['eight']}"]
     row = next(x for x in table.splitlines() if x.startswith("robot3     MSE e_y"))
     ra, rb = a["robots"]["robot3"]["mse_y"], b["robots"]["robot3"]["mse_y"]
@@ -108,7 +93,7 @@ def test_metrics_compare(bags: dict[str, Path]) -> None:
 
 def test_export_cli(bags: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "csv"
-    text = ok("export", str(bags["circle"]), "--csv", str(out), "--topics",
+    text = run_ok("export", str(bags["circle"]), "--csv", str(out), "--topics",
               "/robot1/ground_truth", "robot1/wheel_torque_cmd")
     assert "/robot1/ground_truth: " in text and "(31 rows)" in text
     assert sorted(p.name for p in out.iterdir()) == ["robot1__ground_truth.csv",

@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from support import run_ok
 
 from ddmr_formation_ros import protocol, wire
 from ddmr_formation_ros.analysis import metrics_from_bag
@@ -27,24 +25,11 @@ from ddmr_formation_ros.bag.writer import BagWriter
 from ddmr_formation_ros.core.metrics import EFFORT_FIELDS, effort_figures
 from ddmr_formation_ros.settings import load_settings
 
-CLI = str(Path(sys.executable).with_name("ddmr-formation"))
 SCENARIO = "circle_disturbed"
 DURATION = 2.0
 ROBOTS = ("robot1", "robot2", "robot3")
 SPEED_REF_FIELDS = ("wheel_speed_error_rms",)
 """The figures that need the controller's eta_d."""
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, AMENT_PREFIX_PATH=sys.prefix)
-    return subprocess.run([CLI, *args], capture_output=True, text=True, env=env, timeout=240,
-                          check=False)
-
-
-def ok(*args: str) -> str:
-    proc = run_cli(*args)
-    assert proc.returncode == 0, proc.stderr
-    return proc.stdout
 
 
 def copy_bag(src: Path, dst: Path, keep_velocity: bool = True, skip: str | None = None) -> None:
@@ -65,7 +50,7 @@ def copy_bag(src: Path, dst: Path, keep_velocity: bool = True, skip: str | None 
 def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("effort")
     out = {"new": root / "new", "old": root / "old", "bare": root / "bare"}
-    ok("simulate", "--scenario", SCENARIO, "--duration", str(DURATION), "--out",
+    run_ok("simulate", "--scenario", SCENARIO, "--duration", str(DURATION), "--out",
        str(out["new"]), "--quiet")
     copy_bag(out["new"], out["old"], keep_velocity=False)
     copy_bag(out["new"], out["bare"], skip="/" + protocol.TORQUE_CMD)
@@ -107,19 +92,19 @@ def test_bag_figures_equal_the_cores(bags: dict[str, Path]) -> None:
 
 
 def test_json_table_and_compare_carry_the_figures(bags: dict[str, Path]) -> None:
-    doc = json.loads(ok("metrics", str(bags["new"]), "--json"))
+    doc = json.loads(run_ok("metrics", str(bags["new"]), "--json"))
     for name in ROBOTS:
         m = doc["robots"][name]
         for key in EFFORT_FIELDS:
             assert isinstance(m[key], float), (name, key, m[key])
-    table = ok("metrics", str(bags["new"]))
+    table = run_ok("metrics", str(bags["new"]))
     assert "\neffort (after 1 s)\n" in table
     assert "torque RMS (N m)" in table and "RMS eta-eta_d (rad/s)" in table
-    both = json.loads(ok("metrics", str(bags["old"]), "--compare", str(bags["new"]), "--json"))
+    both = json.loads(run_ok("metrics", str(bags["old"]), "--compare", str(bags["new"]), "--json"))
     ratio = both["ratio"]["robots"]["robot2"]
     assert ratio["torque_rms"] == pytest.approx(1.0, rel=1e-12)  # the same torques
     assert ratio["wheel_speed_error_rms"] is None  # no eta_d in A
-    text = ok("metrics", str(bags["old"]), "--compare", str(bags["new"]))
+    text = run_ok("metrics", str(bags["old"]), "--compare", str(bags["new"]))
     row = next(x for x in text.splitlines() if x.startswith("robot2     eta-eta_d (rad/s)"))
     want = doc["robots"]["robot2"]["wheel_speed_error_rms"]
     assert row.split()[-3:] == ["-", f"{want:.4e}", "-"], row
@@ -134,21 +119,21 @@ def test_bag_without_eta_d_gives_nan_and_no_crash(bags: dict[str, Path]) -> None
         assert old.robots[name].speed_ref is not None
         assert np.isnan(old.robots[name].speed_ref).all()
         assert old.robots[name].torque.tobytes() == new.robots[name].torque.tobytes()
-    doc = json.loads(ok("metrics", str(bags["old"]), "--json"))
-    full = json.loads(ok("metrics", str(bags["new"]), "--json"))
+    doc = json.loads(run_ok("metrics", str(bags["old"]), "--json"))
+    full = json.loads(run_ok("metrics", str(bags["new"]), "--json"))
     for name in ROBOTS:
         for key in EFFORT_FIELDS:
             want = None if key in SPEED_REF_FIELDS else full["robots"][name][key]
             assert doc["robots"][name][key] == want, (name, key)
     bare = read_run(bags["bare"])
-    doc = json.loads(ok("metrics", str(bags["bare"]), "--json"))
+    doc = json.loads(run_ok("metrics", str(bags["bare"]), "--json"))
     for name in ROBOTS:
         r = bare.robots[name]
         assert r.torque is None and r.speed_ref is None and r.wheel_speed is not None
         m = doc["robots"][name]
         assert m["torque_rms"] is None and m["wheel_speed_error_rms"] is None
         assert m["yaw_rate_error_std"] == full["robots"][name]["yaw_rate_error_std"]
-    lines = ok("metrics", str(bags["bare"])).split("\neffort (after 1 s)\n", 1)[1].splitlines()
+    lines = run_ok("metrics", str(bags["bare"])).split("\neffort (after 1 s)\n", 1)[1].splitlines()
     cells = next(x for x in lines if x.startswith("robot1 ")).split()
     assert cells[1:3] == ["-", "-"] and cells[5] == "-", cells  # torques and eta_d: '-'
 
@@ -168,7 +153,7 @@ def test_plot_draws_wheel_speeds_against_eta_d(bags: dict[str, Path], tmp_path: 
         if dashed is not None:  # the drawn reference is the bag's eta_d
             np.testing.assert_array_equal(dashed.get_ydata(), data.robots[0].speed_ref[:, 0])
         out = tmp_path / kind
-        printed = ok("plot", str(bags[kind]), "-o", str(out), "--quiet").split()
+        printed = run_ok("plot", str(bags[kind]), "-o", str(out), "--quiet").split()
         assert str(out / "wheel_speeds.png") in printed and str(out / "torques.png") in printed
         assert (out / "torques.png").stat().st_size > 20_000
 
