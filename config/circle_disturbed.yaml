@@ -1,4 +1,4 @@
-# The paper's circle (shared/MODEL.md section 5): three robots in a triangle follow
+# The paper's circle (docs/model.md section 5): three robots in a triangle follow
 # c(t) = (4 sin(t/30), 4 cos(t/30)) for one lap (60 pi s), with friction
 # (eq. 15, c_cu = 0.1 N m, c_v = 0.057 N m s/rad) and seeded measurement noise.
 /**:

@@ -1,6 +1,6 @@
 # config/circle_push_vs.yaml with formation feedback OFF (K_F = 0): the same push on robot2,
-# the same motors; the structure moves on at s = t while robot2 falls behind (shared/MODEL.md 2,
-# formation feedback; README "Push"). The comparison of the two is issue 5's point 4.
+# the same motors; the structure moves on at s = t while robot2 falls behind (docs/model.md section 2,
+# formation feedback; README "Push"): compare the two for what formation feedback buys.
 /**:
   ros__parameters:
     scenario:

@@ -1,4 +1,4 @@
-# The paper's figure-eight (shared/MODEL.md section 5): three robots in a triangle follow
+# The paper's figure-eight (docs/model.md section 5): three robots in a triangle follow
 # c(t) = (5 sin(t/10), 10 cos(t/20)) for one period (40 pi s), no disturbance, no noise.
 /**:
   ros__parameters:

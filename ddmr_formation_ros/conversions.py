@@ -2,7 +2,7 @@
 
 Nodes, the offline simulation and the bag tools all build and read messages through this
 module (the markers: :mod:`ddmr_formation_ros.markers`), so that every field is mapped
-exactly once (shared/INTERFACES.md, Topics).
+exactly once (docs/interfaces.md, Topics).
 
 Conventions:
 

@@ -1,7 +1,7 @@
 """The graph's wire protocol: topic names, types, QoS, and what each role publishes per step.
 
 Nodes and the offline simulation both build their messages here, so ``simulate`` writes the
-same topics, types, stamps and payloads as the lockstep graph (shared/INTERFACES.md).
+same topics, types, stamps and payloads as the lockstep graph (docs/interfaces.md).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 on (:func:`ddmr_formation_ros.launcher.launch.launch`; composed by default), one bag each under
 ``OUT/bags/<scenario>``, draws the five ``plot`` figures of each bag under
 ``OUT/figures/<scenario>/`` and writes ``OUT/REPORT.md``: the MSE e_x and e_y of every robot
-and scenario beside the paper's figures (shared/MODEL.md section 4) and the targets, whether
+and scenario beside the paper's figures (docs/model.md section 4) and the targets, whether
 each is met, how every figure was obtained (scenario file and its sha256, the parameters that
 differ from the defaults, the seed, the package version, the commands) and the figures as
 relative image links.
@@ -72,7 +72,7 @@ __all__ = [
 ]
 
 MAIN_SCENARIOS: tuple[str, ...] = ("circle", "circle_disturbed", "eight", "eight_disturbed")
-"""The paper's four runs (shared/MODEL.md section 5), in the order of the table."""
+"""The paper's four runs (docs/model.md section 5), in the order of the table."""
 PUSH_SCENARIOS: tuple[str, ...] = ("circle_push_vs", "circle_push_vs_open", "circle_push_sbc")
 """A follower pushed off the circle: virtual structure with and without formation feedback,
 and leader-follower control (optional)."""
@@ -609,7 +609,7 @@ def _targets_summary(outcomes: Sequence[Outcome]) -> list[str]:
         f"Targets, on both MSE e_x and MSE e_y of every robot: undisturbed ≤ "
         f"{TARGET_UNDISTURBED:.1e} m², disturbed ≤ {TARGET_DISTURBED:.1e} m² (the paper's "
         "scenarios only). MSEs are means over the whole run from t = 0, from ground truth "
-        "against each robot's slot (shared/MODEL.md section 4).",
+        "against each robot's slot (docs/model.md section 4).",
         "",
         f"**{met} of {len(rows)} robot rows meet their target{after}.**",
     ]

@@ -15,7 +15,7 @@ Layout rules (XCDR1): a 4-byte encapsulation header ``00 01 00 00``; offsets cou
 it; primitives align to their size; strings are a uint32 length (with the NUL) then the bytes;
 sequences a uint32 count then the aligned elements.
 
-Field mapping (shared/INTERFACES.md): see the encoders' docstrings.
+Field mapping (docs/interfaces.md): see the encoders' docstrings.
 """
 
 from __future__ import annotations
@@ -549,7 +549,7 @@ _REF_FIELDS = ("transforms[0].translation.x", "transforms[0].translation.y",
 
 
 def _one(what: str, field: str, count: int) -> None:
-    """The contract's reference holds exactly one point with one of each (INTERFACES.md)."""
+    """The contract's reference holds exactly one point with one of each (docs/interfaces.md)."""
     if count != 1:
         raise WireError(f"{what}: field '{field}' must hold exactly 1 element, got {count}")
 

@@ -1,4 +1,4 @@
-"""The controller of one robot: kinematic outer loop + computed torque control (shared/MODEL.md 3).
+"""One robot's controller: kinematic outer loop + computed torque (docs/model.md section 3).
 
 Outer loop ("linear algebra approach"): a control point P at distance l ahead of the axle
 midpoint A must move with u = p'_P,d + K (p_P,d - p_P); since p'_P = A(theta) [v, omega] with
@@ -15,7 +15,7 @@ Inner loop, computed torque on the wheel angles q with the virtual-structure spr
 q_d integrates eta_d (second order over each period). The controller never sees the friction.
 
 Leader-follower mode (``controller.mode: leader_follower``, the paper's separation-bearing foil,
-shared/MODEL.md 3): a follower's LeaderFollowerController computes its slot from the leader's
+docs/model.md section 3): a follower's LeaderFollowerController computes its slot from the leader's
 measured odometry (:func:`sbc_slot`) and tracks it with the same CtcController.
 """
 

@@ -3,7 +3,7 @@
 A virtual rigid body moves along a trajectory c(s); its heading is psi = atan2(c'(s)). Robot i
 owns the slot p_i,d = c(s) + Rot(psi) o_i(s), with o_i in the structure's frame (x forward,
 y left, m). Without formation feedback s = t; with it, ds/dt = 1 / (1 + K_F E) where
-E = sum_i |p_i - p_i,d| (m), so the structure waits for a lagging robot (shared/MODEL.md 2).
+E = sum_i |p_i - p_i,d| (m), so the structure waits for a lagging robot (docs/model.md section 2).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Tracking and formation metrics (shared/MODEL.md section 4), from ground truth only.
+"""Tracking and formation metrics (docs/model.md section 4), from ground truth only.
 
 For robot i at every control step: e_x = x_d - x, e_y = y_d - y of the axle midpoint A against
 its slot, and the heading error wrap(theta_d - theta). MSE over the whole run from t = 0 (every
@@ -168,7 +168,7 @@ class Metrics:
         return math.sqrt(sum(e.rms_error**2 for e in self.edges) / len(self.edges))
 
     def to_json(self) -> dict:
-        """The JSON shape of shared/INTERFACES.md: {'robots': {name: {...}}, 'formation': ...}.
+        """The JSON shape of docs/interfaces.md: {'robots': {name: {...}}, 'formation': ...}.
 
         A value that is not a finite number (a robot without samples) is null.
         """

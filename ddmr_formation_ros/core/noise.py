@@ -1,4 +1,4 @@
-"""Seeded measurement noise: what a robot's sensors add to the truth (shared/MODEL.md 1).
+"""Seeded measurement noise: what a robot's sensors add to the truth (docs/model.md section 1).
 
 Zero-mean Gaussian, independent at every control step, from one generator per robot seeded by
 (seed, robot index), so a run is reproducible and robots are independent. Ground truth is never

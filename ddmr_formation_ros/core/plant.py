@@ -1,7 +1,7 @@
 """The plant: one robot's dynamics integrated under a zero-order-hold torque.
 
 ``Plant.advance(tau_r, tau_l, t, dt)`` holds the commanded wheel torques (N m) over [t, t + dt]
-(s) and integrates the dynamics and kinematics of shared/MODEL.md section 1 with fixed-step
+(s) and integrates the dynamics and kinematics of docs/model.md section 1 with fixed-step
 classical RK4 substeps (ceil(dt / substep) equal ones). Friction tau_d = c_cu sgn(eta) + c_v eta
 (N m) is handled so that the discontinuity of sgn at eta = 0 never makes a wheel chatter and
 never adds kinetic energy:
@@ -63,7 +63,7 @@ class PlantState:
 
 @dataclass(frozen=True, slots=True)
 class Friction:
-    """Wheel friction of shared/MODEL.md eq. 15, per wheel.
+    """Wheel friction of docs/model.md eq. 15, per wheel.
 
     Attributes:
         coulomb: c_cu (N m), >= 0.

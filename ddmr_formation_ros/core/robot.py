@@ -1,6 +1,6 @@
 """One differential-drive mobile robot: parameters, kinematics and the Lagrangian dynamics.
 
-Notation of shared/MODEL.md section 1. Wheel 2-vectors are ordered [right, left].
+Notation of docs/model.md section 1. Wheel 2-vectors are ordered [right, left].
 The dynamics in the wheel speeds eta = [phidot_r, phidot_l] (rad/s) are
 
     Mbar eta_dot + Vbar(thetadot) eta = tau - tau_d
@@ -20,7 +20,7 @@ from .errors import ParameterError
 
 @dataclass(frozen=True, slots=True)
 class RobotParams:
-    """Physical parameters of one DDMR (the paper's table, corrected; shared/MODEL.md).
+    """Physical parameters of one DDMR (the paper's table, corrected; docs/model.md).
 
     Attributes:
         wheel_radius: r (m), > 0.

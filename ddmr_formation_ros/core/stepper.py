@@ -1,7 +1,7 @@
 """One lockstep step of the whole team, without ROS transport.
 
 This is what ``ddmr-formation simulate`` runs and what the node graph reproduces number for
-number (shared/INTERFACES.md, Time). Step k at t_k = k D:
+number (docs/interfaces.md, Time). Step k at t_k = k D:
 
 1. every plant reports ground truth, odometry and joint state for t_k;
 2. the planner, from every robot's ground truth, gives every robot's reference for t_k;

@@ -1,4 +1,4 @@
-"""Reference trajectories c(s) of the virtual structure (shared/MODEL.md section 2).
+"""Reference trajectories c(s) of the virtual structure (docs/model.md section 2).
 
 A trajectory maps the structure's own time s (s) to a planar position (m). Each one is written
 once as formulas of a :class:`~ddmr_formation_ros.core.jet.Jet`, so velocity, acceleration and

@@ -1,6 +1,6 @@
 """plant_node: integrates one robot's dynamics and publishes what it measures.
 
-Lockstep (shared/INTERFACES.md, Time): publish ground_truth, odom and joint_states for t_k,
+Lockstep (docs/interfaces.md, Time): publish ground_truth, odom and joint_states for t_k,
 wait for wheel_torque_cmd stamped t_k, hold it over the period, integrate to t_(k+1), repeat.
 Real time: every period of the wall clock, integrate with the latest command and publish.
 """

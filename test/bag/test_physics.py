@@ -2,7 +2,7 @@
 
 ``ddmr-formation simulate`` runs circle and circle_disturbed for 3 s. For every control step k
 the state recorded at t_k is integrated over D = 0.01 s with the torque recorded for that
-period, by an independent model written here from shared/MODEL.md section 1 (numpy Mbar and
+period, by an independent model written here from docs/model.md section 1 (numpy Mbar and
 Vbar, friction c_cu sgn(eta) + c_v eta, scipy DOP853 at rtol 1e-11, atol 1e-13), and compared
 with the ground truth recorded at t_(k+1).
 
@@ -41,7 +41,7 @@ D_NS = 10_000_000
 DURATION = 3.0
 ROBOTS = ("robot1", "robot2", "robot3")
 
-# shared/MODEL.md section 1, defaults (the scenarios do not change them).
+# docs/model.md section 1, defaults (the scenarios do not change them).
 R, B, DCOM = 0.025, 0.1, 0.05
 M_C, M_W = 3.0, 0.01
 I_C, I_W, I_M = 0.0327, 3.125e-6, 1.575e-6

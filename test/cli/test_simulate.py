@@ -2,7 +2,7 @@
 
 Every run of the module is started at once in a module fixture (they are independent
 processes), then each test inspects the bags: layout and metadata, topics and types of
-shared/INTERFACES.md, the lockstep stamps t_k = k D, metrics table = ``metrics --json``,
+docs/interfaces.md, the lockstep stamps t_k = k D, metrics table = ``metrics --json``,
 reading back with rosbags and with the mcap library, determinism, --config and -p.
 """
 

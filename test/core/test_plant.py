@@ -1,5 +1,5 @@
 """The plant: RK4 dynamics, friction without chatter, saturation, push, and an independent
-reference solution of MODEL.md section 1 by scipy's DOP853."""
+reference solution of docs/model.md section 1 by scipy's DOP853."""
 
 from __future__ import annotations
 
@@ -19,9 +19,9 @@ FRICTION = Friction(coulomb=0.1, viscous=0.057)
 DT = 0.01
 
 
-# -- an independent implementation of MODEL.md section 1 ---------------------------------------
+# -- an independent implementation of docs/model.md section 1 -----------------------------
 def model_matrices(p: RobotParams) -> tuple[np.ndarray, float]:
-    """Mbar and the Coriolis factor c (Vbar = [[0, c thd], [-c thd, 0]]), from MODEL.md."""
+    """Mbar and the Coriolis factor c (Vbar = [[0, c thd], [-c thd, 0]]), from docs/model.md."""
     r, b, d = p.wheel_radius, p.half_axle, p.com_offset
     m = p.body_mass + 2 * p.wheel_mass
     inertia = (p.body_inertia + p.body_mass * d**2 + 2 * p.wheel_mass * b**2
@@ -121,7 +121,8 @@ def test_opposite_torques_turn_in_place() -> None:
 def test_opposite_torques_with_com_offset_start_turning_in_place() -> None:
     """With d > 0 the Vbar term gives a common-mode force (m v' = m d omega^2 + ...): a robot
     spun by opposite torques turns in place at first and drifts forward as omega grows, as
-    the independent model predicts (MODEL.md's "turn in place" check is exact only for d = 0)."""
+    the independent model predicts (docs/model.md's "turn in place" check is exact only for
+    d = 0)."""
     p = RobotParams()
     plant = Plant(p, PlantState(0.5, -1.5, 0.3))
     run(plant, (0.01, -0.01), 10)  # 0.1 s: omega still small

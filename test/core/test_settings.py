@@ -1,4 +1,4 @@
-"""Scenario settings: the shipped files give MODEL.md section 5, bad input names itself."""
+"""Scenario settings: the shipped files give docs/model.md section 5, bad input names itself."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Malformed messages sent into running nodes: rejected with one warning, never integrated.
 
 Each test starts one real node process in lockstep (no recorder) and drives it as its peers
-would (shared/INTERFACES.md, the four lockstep rules), with the numbers of the core's own
+would (docs/interfaces.md, the four lockstep rules), with the numbers of the core's own
 TeamStepper: the plant gets the core's torques, the controller the core's plant state and
 references, the planner the core's ground truth. Before the good message of a step the test
 sends bad ones of every kind (wrong joint names, wrong array lengths, NaN and infinite

@@ -1,6 +1,6 @@
 """plant_node on its own, driven by this test as a stand-in for the planner and controller.
 
-The test follows the four lockstep rules of shared/INTERFACES.md: it waits for the plant's
+The test follows the four lockstep rules of docs/interfaces.md: it waits for the plant's
 ground_truth, odom and joint_states stamped t_k, then publishes wheel_torque_cmd for t_k. The
 torques come from the core's own TeamStepper, and every message the plant publishes must equal,
 byte for byte, what the core says the plant publishes at that step.
