@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,11 @@ class ParamSpec:
     type: str
     default: Any
     description: str
+    minimum: float | None = None
+    """The smallest value the loader accepts (None: no bound). :func:`check_type` enforces
+    it, and the nodes register it as the parameter's range (``ros2 param describe``)."""
+    strict: bool = False
+    """True when ``minimum`` itself is refused (> minimum rather than >= minimum)."""
 
 
 _P = ParamSpec
@@ -195,7 +200,38 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _P("estimator.heading_process_stddev", DOUBLE, 1e-6,
        "EKF process noise q_theta: dead-reckoning heading error per control period (rad), > 0"),
 )
+# The bounds the loader enforces whatever the other parameters say (a bound that depends on
+# another parameter, such as integration_step <= control_period, stays in the loader's code).
+_POSITIVE = (
+    "scenario.duration", "scenario.control_period", "scenario.integration_step",
+    "scenario.step_timeout", "graph.start_timeout", "graph.input_timeout",
+    "robot.wheel_radius", "robot.half_axle", "robot.body_mass", "robot.body_inertia",
+    "robot.wheel_inertia", "controller.control_point",
+    "estimator.position_process_stddev", "estimator.heading_process_stddev",
+)
+_NONNEGATIVE = (
+    "formation.marker_period", "formation.tf_period", "robot.com_offset", "robot.wheel_mass",
+    "robot.wheel_diameter_inertia", "robot.max_wheel_torque", "disturbance.coulomb_friction",
+    "disturbance.viscous_friction", "noise.position_stddev", "noise.heading_stddev",
+    "noise.wheel_speed_stddev", "noise.seed", "push.start", "push.duration",
+    "formation.feedback_gain", "controller.kp", "controller.kd", "controller.realtime.kp",
+    "controller.realtime.kd", "controller.spring", "controller.damper",
+)
+PARAMETERS = tuple(
+    replace(p, minimum=0.0, strict=p.name in _POSITIVE)
+    if p.name in _POSITIVE or p.name in _NONNEGATIVE else p
+    for p in PARAMETERS
+)
 SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
+
+LIVE_GAINS = ("outer_gain", "kp", "kd")
+"""The gains of one set (``controller.`` + name in lockstep, ``controller.realtime.`` + name
+in real time)."""
+LIVE_CONTROLLER = ("controller.spring", "controller.damper",
+                   "estimator.position_process_stddev", "estimator.heading_process_stddev")
+"""Controller parameters that may change while it runs, besides its active gain set."""
+LIVE_PLANNER = ("formation.feedback_gain",)
+"""Planner parameters that may change while it runs."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -268,6 +304,14 @@ class Settings:
             raise ParameterError(
                 "formation.robots", f"robot {robot!r} is not in {list(self.formation.robots)}"
             ) from None
+
+    def changed(self, updates: Mapping[str, Any]) -> Settings:
+        """These settings with some values changed, validated as a whole by the same loader.
+
+        Raises:
+            ParameterError: one line naming the first parameter at fault.
+        """
+        return settings_from_values({**self.values, **updates})
 
     def push_for(self, robot: str) -> Push | None:
         """The push acting on this robot, if any."""
@@ -386,6 +430,17 @@ def check_type(spec: ParamSpec, value: Any) -> Any:
     raise AssertionError(t)
 
 
+def _check_minimum(spec: ParamSpec, value: Any) -> Any:
+    """value, or ParameterError naming the spec when it is below the spec's minimum."""
+    if spec.minimum is None:
+        return value
+    if spec.strict and not value > spec.minimum:
+        raise ParameterError(spec.name, f"must be > {spec.minimum:g}, got {_show(value)}")
+    if not value >= spec.minimum:
+        raise ParameterError(spec.name, f"must be >= {spec.minimum:g}, got {_show(value)}")
+    return value
+
+
 def _article(t: str) -> str:
     return {
         DOUBLE: "a number",
@@ -446,7 +501,8 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
     for name in values:
         if name not in SPECS:
             raise ParameterError(name, "unknown parameter")
-    v = {p.name: check_type(p, values.get(p.name, p.default)) for p in PARAMETERS}
+    v = {p.name: _check_minimum(p, check_type(p, values.get(p.name, p.default)))
+         for p in PARAMETERS}
 
     period = _positive("scenario.control_period", v["scenario.control_period"])
     duration = _positive("scenario.duration", v["scenario.duration"])
@@ -514,10 +570,9 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
     # lockstep gains do not tolerate (README, "Controller tuning"): each mode has its own set.
     # Both sets are checked whatever the mode, each value under its own name.
     gain_sets = {prefix: _gain_set(v, prefix) for prefix in ("controller.", "controller.realtime.")}
-    gain_prefix = "controller." if scenario.time_mode == "lockstep" else "controller.realtime."
     gains = ControllerGains(
         v["controller.control_point"],
-        *gain_sets[gain_prefix],
+        *gain_sets[gain_prefix(scenario.time_mode)],
         v["controller.spring"],
         v["controller.damper"],
     )
@@ -547,6 +602,40 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         estimator=_estimator(v, noise),
         values=v,
     )
+
+
+def gain_prefix(time_mode: str) -> str:
+    """The gain set a controller runs in this time mode: ``controller.`` (lockstep) or
+    ``controller.realtime.``."""
+    return "controller." if time_mode == "lockstep" else "controller.realtime."
+
+
+def live_parameters(role: str, time_mode: str) -> tuple[str, ...]:
+    """The parameters a node may change while it runs (``ros2 param set``); every other one
+    is read-only once the node has started.
+
+    ``role`` is ``controller`` (its active gain set, the virtual-structure spring and damper
+    and the estimator's process noise), ``planner`` (the formation feedback gain) or anything
+    else (a plant: none, the robot's physics is the world, not a tuning knob).
+    """
+    if role == "controller":
+        prefix = gain_prefix(time_mode)
+        return (*(prefix + g for g in LIVE_GAINS), *LIVE_CONTROLLER)
+    if role == "planner":
+        return LIVE_PLANNER
+    return ()
+
+
+def unused_gain_note(name: str, time_mode: str) -> str:
+    """'' or, for a gain of the set this time mode does not run, a sentence saying which
+    parameter the controller uses instead (for the parameter's description)."""
+    for prefix in ("controller.", "controller.realtime."):
+        gain = name.removeprefix(prefix)
+        if gain in LIVE_GAINS and prefix != gain_prefix(time_mode):
+            mode = "real time" if time_mode == "realtime" else "lockstep"
+            return (f"Not used in {mode}: the controller runs {gain_prefix(time_mode)}{gain} "
+                    "(read-only here)")
+    return ""
 
 
 def _gain_set(v: Mapping[str, Any], prefix: str) -> tuple[tuple[float, float], float, float]:

@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 from .errors import ParameterError, check_number
-from .estimator import PoseEstimator
+from .estimator import EstimatorSettings, PoseEstimator
 from .robot import RobotParams
 from .types import Pose2D, SlotReference, WheelState
 
@@ -106,6 +106,16 @@ class CtcController:
         self._vc = params.coriolis_coefficient
         self.estimator = estimator
         self._qd: tuple[float, float] | None = None
+
+    def retune(self, gains: ControllerGains, estimator: EstimatorSettings | None) -> None:
+        """Use new gains (and the estimator's new noise settings) from the next step on.
+
+        The state is kept: the integrated wheel-angle reference and the pose estimate carry
+        on, so a change of gain changes the torque law, not where the robot is meant to be.
+        """
+        self.gains = gains
+        if self.estimator is not None and estimator is not None:
+            self.estimator.retune(estimator)
 
     def reset(self) -> None:
         """Forget the integrated wheel-angle reference (it restarts from the measured angles)
@@ -263,6 +273,10 @@ class LeaderFollowerController:
     def bearing(self) -> float:
         """psi, the desired bearing from the leader's heading (rad, counter-clockwise)."""
         return math.atan2(self.offset[1], self.offset[0])
+
+    def retune(self, gains: ControllerGains, estimator: EstimatorSettings | None) -> None:
+        """New gains from the next step on (see CtcController.retune)."""
+        self.inner.retune(gains, estimator)
 
     def reset(self) -> None:
         """Forget the integrated wheel-angle reference (see CtcController.reset)."""

@@ -89,12 +89,16 @@ class PoseEstimator:
     def __init__(self, params: RobotParams, settings: EstimatorSettings) -> None:
         self.r = params.wheel_radius
         self.b = params.half_axle
-        self.settings = settings
-        s = settings
+        self.retune(settings)
+        self.reset()
+
+    def retune(self, settings: EstimatorSettings) -> None:
+        """Assume new noise from the next update on; the estimate and its covariance carry
+        on."""
+        self.settings = s = settings
         self._r = (s.position_stddev ** 2, s.position_stddev ** 2, s.heading_stddev ** 2)
         self._q = (s.position_process_stddev ** 2, s.position_process_stddev ** 2,
                    s.heading_process_stddev ** 2)
-        self.reset()
 
     def reset(self) -> None:
         """Forget the estimate: the next update starts again from its measurement."""

@@ -202,14 +202,18 @@ class VirtualStructure:
         period: float,
         feedback_gain: float = 0.0,
     ) -> None:
-        check_number("formation.feedback_gain", feedback_gain, 0.0)
         self.trajectory = trajectory
         self.formation = formation
         self.period = period
-        self.feedback_gain = feedback_gain
+        self.retune(feedback_gain)
         self.step_index = 0
         self.s = 0.0
         self.rate = 1.0
+
+    def retune(self, feedback_gain: float) -> None:
+        """Use the formation feedback gain K_F (1/m, >= 0) from the next step on (the
+        structure's s and rate carry on)."""
+        self.feedback_gain = check_number("formation.feedback_gain", feedback_gain, 0.0)
 
     def _slots(self, s: float, rate: float) -> tuple[StructureState, list[SlotReference]]:
         sj = Jet.variable(s, rate, 4)
