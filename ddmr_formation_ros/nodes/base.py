@@ -22,17 +22,33 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy._rclpy_pybind11 import InvalidHandle, RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
 
 from .. import protocol as proto
 from ..core.errors import ParameterError
 from ..ros_env import apply_ros_defaults
-from ..settings import PARAMETERS, Settings, settings_from_values
+from ..settings import (
+    DOUBLE,
+    INTEGER,
+    PARAMETERS,
+    SPECS,
+    ParamSpec,
+    Settings,
+    live_parameters,
+    settings_from_values,
+    unused_gain_note,
+)
 from .rejects import RejectLog
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_TIMEOUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
@@ -55,10 +71,15 @@ class FormationNode(Node):
 
     keeps_time = False
     """True for the node whose end is the end of a real-time run (the planner)."""
+    role = ""
+    """What the node is for :func:`~ddmr_formation_ros.settings.live_parameters`:
+    ``controller``, ``planner`` or '' (no parameter changes while it runs)."""
 
     def __init__(self, name: str, **node_options: Any) -> None:
         super().__init__(name, **node_options)
-        self.settings = declare_settings(self)
+        self.settings = declare_settings(self, self.role)
+        self.live = frozenset(live_parameters(self.role, self.settings.scenario.time_mode))
+        self._retuned: Settings | None = None
         self.exit_code: int | None = None
         self.rejects = RejectLog(self.get_logger().warning)
         self._gate: list[tuple[Publisher, int]] = []
@@ -75,6 +96,48 @@ class FormationNode(Node):
         self.clock = proto.StepClock.of(sc)
         self.steps = sc.steps
         self.k = 0  # the lockstep step this node is at
+
+    # -- live parameters ------------------------------------------------------------------
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """Set parameters (what ``ros2 param set`` asks through ~/set_parameters): the scenario
+        parameters are checked first, all together, by the settings loader; a refusal's
+        reason is its one line naming the parameter. A parameter that is not live on this
+        node is refused as read-only. Accepted values take effect at the next control step
+        (:meth:`step_boundary`); rclpy then stores them and publishes /parameter_events."""
+        updates = {p.name: _plain(p.value) for p in parameter_list if p.name in SPECS}
+        fixed = [name for name in updates if name not in self.live]
+        if fixed:
+            live = ", ".join(sorted(self.live)) or "none"
+            return SetParametersResult(successful=False, reason=str(ParameterError(
+                fixed[0], f"is read-only while {self.get_name()} runs (live here: {live})")))
+        retuned = None
+        if updates:
+            try:
+                retuned = (self._retuned or self.settings).changed(updates)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        result = super().set_parameters_atomically(parameter_list)
+        if result.successful and retuned is not None:
+            self._retuned = retuned
+            self.get_logger().info(
+                "set " + ", ".join(f"{n} = {v}" for n, v in updates.items())
+                + ": takes effect at the next control step")
+        return result
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
+        """Set parameters one at a time, each as :meth:`set_parameters_atomically`."""
+        return [self.set_parameters_atomically([p]) for p in parameter_list]
+
+    def step_boundary(self) -> None:
+        """Called before each control step: settings changed since the last one take effect
+        (``self.settings`` becomes them and :meth:`retune` applies them)."""
+        if self._retuned is not None:
+            self.settings, self._retuned = self._retuned, None
+            self.retune(self.settings)
+
+    def retune(self, settings: Settings) -> None:
+        """Apply changed live settings to the node's core objects (a node with live
+        parameters overrides this)."""
 
     # -- identity -------------------------------------------------------------------------
     def robot_name(self) -> str:
@@ -252,29 +315,64 @@ class FormationNode(Node):
         self.exit_code = code
 
 
-def declare_settings(node: Node) -> Settings:
-    """Declare every scenario parameter on ``node`` and validate them into Settings.
+def declare_settings(node: Node, role: str = "") -> Settings:
+    """Validate the scenario parameters of ``node`` into Settings, then declare every one.
 
-    Parameters are declared with dynamic typing so that the package's own checks, the same as
-    ``simulate``'s, produce the error message (naming the parameter) rather than rclpy.
+    The values (``-p`` and ``--params-file`` overrides, else the defaults) are validated
+    first, by the same loader as ``simulate``, so that a bad one stops the node with the
+    loader's line naming it rather than rclpy's range message. Parameters are declared with
+    dynamic typing (the loader checks types too), the loader's minimum as their range and,
+    except for the :func:`~ddmr_formation_ros.settings.live_parameters` of ``role``,
+    read-only (:func:`descriptor`).
     """
-    values = {}
-    for spec in PARAMETERS:
-        descriptor = ParameterDescriptor(description=spec.description, dynamic_typing=True)
-        value = node.declare_parameter(spec.name, spec.default, descriptor).value
-        if isinstance(value, array.array):
-            value = value.tolist()
-        values[spec.name] = value
     overrides = getattr(node, "_parameter_overrides", {})  # -p and --params-file values
+    values = {spec.name: _plain(overrides[spec.name].value) if spec.name in overrides
+              else spec.default for spec in PARAMETERS}
+    try:
+        settings = settings_from_values(values)
+    except ParameterError as exc:
+        raise NodeStartError(str(exc)) from None
+    live = live_parameters(role, settings.scenario.time_mode)
+    for spec in PARAMETERS:
+        node.declare_parameter(spec.name, spec.default,
+                               descriptor(spec, settings.scenario.time_mode, spec.name in live))
     unknown = sorted(n for n in overrides if not node.has_parameter(n))
     if unknown:  # as ROS nodes do, but say so: it may be a typo
         node.get_logger().warning(
             f"ignored parameters {', '.join(unknown)}: {node.get_name()} has no such parameter"
         )
-    try:
-        return settings_from_values(values)
-    except ParameterError as exc:
-        raise NodeStartError(str(exc)) from None
+    return settings
+
+
+def _plain(value: Any) -> Any:
+    """A parameter value as the loader takes it (rclpy gives arrays as array.array)."""
+    return value.tolist() if isinstance(value, array.array) else value
+
+
+def descriptor(spec: ParamSpec, time_mode: str, live: bool) -> ParameterDescriptor:
+    """What ``ros2 param describe`` shows of one parameter: its description (saying whether
+    it can change while the node runs, and for a gain of the set this time mode does not
+    run, which parameter it runs instead), read_only for the fixed ones, and the loader's
+    minimum as a FloatingPointRange or IntegerRange (to +inf, or the largest int64)."""
+    note = unused_gain_note(spec.name, time_mode) or (
+        "Live: ros2 param set takes effect at the next control step" if live
+        else "Read-only once the node runs")
+    ranges: dict[str, Any] = {}
+    if spec.minimum is not None and spec.type == DOUBLE:
+        ranges["floating_point_range"] = [
+            FloatingPointRange(from_value=spec.minimum, to_value=math.inf, step=0.0)]
+    elif spec.minimum is not None and spec.type == INTEGER:
+        ranges["integer_range"] = [
+            IntegerRange(from_value=math.ceil(spec.minimum), to_value=2**63 - 1, step=1)]
+    bound = "" if spec.minimum is None else f"{'>' if spec.strict else '>='} {spec.minimum:g}"
+    if bound and not spec.description.endswith(bound):
+        bound = f"; {bound}"
+    else:
+        bound = ""
+    return ParameterDescriptor(
+        description=f"{spec.description}{bound}. {note}.", dynamic_typing=True,
+        read_only=not live, **ranges,
+    )
 
 
 def rcl_reason(exc: Exception) -> str:

@@ -24,6 +24,7 @@ from .. import protocol as proto
 from .. import wire
 from ..conversions import base_link
 from ..core.control import ControlOutput, LeaderFollowerController
+from ..settings import Settings
 from .base import EXIT_DIVERGED, FormationNode, finite, run_node
 
 _INPUTS = (proto.ODOM, proto.JOINT_STATES, proto.REFERENCE)
@@ -31,7 +32,9 @@ _INPUTS = (proto.ODOM, proto.JOINT_STATES, proto.REFERENCE)
 
 class CtcControllerNode(FormationNode):
     """The core's controller behind three subscriptions (four for an SBC follower) and one
-    publisher."""
+    publisher. Its active gain set, spring, damper and estimator noise are live parameters."""
+
+    role = "controller"
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("ctc_controller_node", **node_options)
@@ -134,7 +137,13 @@ class CtcControllerNode(FormationNode):
             have[proto.REFERENCE], have[proto.ODOM], have[proto.JOINT_STATES]
         )
 
+    def retune(self, settings: Settings) -> None:
+        """New gains (and estimator noise) from this step on; the controller's state carries
+        on."""
+        self.controller.retune(settings.gains, settings.estimator)
+
     def act(self, stamp: int, have: dict[str, object]) -> None:
+        self.step_boundary()
         cmd = self.control(have)
         if not finite(cmd.tau_r, cmd.tau_l):
             self.fail(EXIT_DIVERGED, self.not_finite(stamp, cmd))
@@ -192,6 +201,7 @@ class CtcControllerNode(FormationNode):
         lag = (self.stamps[proto.ODOM] - self.stamps[proto.REFERENCE]) * 1e-9
         if 0.0 < lag <= self.settings.graph.input_timeout:
             have[proto.REFERENCE] = have[proto.REFERENCE].advanced(lag)
+        self.step_boundary()
         cmd = self.control(have)
         if not finite(cmd.tau_r, cmd.tau_l):
             self.get_logger().error(self.not_finite(stamp, cmd), throttle_duration_sec=5.0)

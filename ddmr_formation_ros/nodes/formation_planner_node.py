@@ -26,6 +26,7 @@ from visualization_msgs.msg import MarkerArray
 from .. import protocol as proto
 from .. import wire
 from ..core.types import Pose2D
+from ..settings import Settings
 from .base import EXIT_DIVERGED, FormationNode, finite, run_node
 
 
@@ -33,6 +34,7 @@ class FormationPlannerNode(FormationNode):
     """The virtual structure behind one subscription per robot and the reference publishers."""
 
     keeps_time = True
+    role = "planner"
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("formation_planner_node", **node_options)
@@ -163,6 +165,10 @@ class FormationPlannerNode(FormationNode):
         stamp = self.get_clock().now().nanoseconds
         self.publish_step(stamp, [self.latest[r] for r in self.robots], dt)
 
+    def retune(self, settings: Settings) -> None:
+        """A new formation feedback gain from this step on (s and its rate carry on)."""
+        self.structure.retune(settings.feedback_gain)
+
     def publish_hold(self, stamp: int) -> None:
         """Real time, before the start: every robot's slot at s = 0, at rest."""
         for topic, msg in proto.reference_messages(stamp, self.robots, self.structure.hold()[1]):
@@ -172,6 +178,7 @@ class FormationPlannerNode(FormationNode):
                      dt: float | None = None) -> None:
         """Advance the structure from the robots' ground truths (stamp ns, pose) and publish
         step k (stamped ``stamp``, int ns); ``dt`` (s): real time's elapsed wall time."""
+        self.step_boundary()
         actual = [(p.x, p.y) for _, p in truth]
         state, refs = self.structure.step(actual, dt)
         if not all(finite(r.x, r.y, r.theta, r.vx, r.vy, r.omega, r.ax, r.ay, r.alpha)
