@@ -34,7 +34,8 @@ if TYPE_CHECKING:  # rosbags is imported where it is used: read_run and info do 
     from rosbags.typesys.store import Typestore
 
 __all__ = [
-    "Bag", "RobotRun", "RunData", "iter_messages", "open_bag", "read_metadata", "read_run",
+    "Bag", "ParameterChange", "RobotRun", "RunData", "iter_messages", "open_bag",
+    "parameter_changes", "read_metadata", "read_run",
 ]
 
 SUPPORTED_VERSIONS = range(5, 10)
@@ -654,3 +655,57 @@ def _aligned(values: dict[int, tuple[float, ...]] | None, stamps: list[int], wid
         return None
     nan = (math.nan,) * width
     return np.array([values.get(s, nan) for s in stamps], dtype=float).reshape(-1, width)
+
+
+# ------------------------------------------------------------------------ parameter changes
+PARAMETER_EVENTS = "/parameter_events"
+"""The topic of rcl_interfaces/msg/ParameterEvent, on which every node says what changed."""
+
+_VALUE_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
+                 5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
+                 8: "double_array_value", 9: "string_array_value"}
+"""rcl_interfaces/msg/ParameterType constants -> the ParameterValue field holding the value."""
+
+
+@dataclass(frozen=True)
+class ParameterChange:
+    """One parameter changed (or deleted) while the graph ran, from /parameter_events.
+
+    Attributes:
+        log_time: the message's log time (ns): lockstep, the step it was recorded at (sim
+            time); real time, when the recorder received it (system time).
+        stamp: the node's time of the change (ns, the event's stamp; system time).
+        node: the node's full name, e.g. ``/robot1/ctc_controller_node``.
+        name: the parameter, e.g. ``controller.realtime.kd``.
+        value: its new value (a list for an array; None when it was deleted).
+    """
+
+    log_time: int
+    stamp: int
+    node: str
+    name: str
+    value: Any
+
+
+def parameter_changes(path: str | os.PathLike[str]) -> list[ParameterChange]:
+    """Every parameter change recorded in a bag, in log-time order ([] without the topic).
+
+    The recorder keeps only the events that change or delete a parameter (not those of the
+    nodes declaring theirs at start), so this is the list of live changes of the run.
+
+    Raises:
+        BagError: see :func:`open_bag`.
+    """
+    out: list[ParameterChange] = []
+    with open_bag(path) as bag:
+        for _, _, log_time, event in bag.messages([PARAMETER_EVENTS]):
+            stamp = event.stamp.sec * 1_000_000_000 + event.stamp.nanosec
+            for param in event.changed_parameters:
+                field = _VALUE_FIELDS.get(param.value.type)
+                value = None if field is None else getattr(param.value, field)
+                if hasattr(value, "tolist"):
+                    value = value.tolist()
+                out.append(ParameterChange(log_time, stamp, event.node, param.name, value))
+            out.extend(ParameterChange(log_time, stamp, event.node, param.name, None)
+                       for param in event.deleted_parameters)
+    return out

@@ -6,9 +6,17 @@ closes the bag completely on SIGINT or SIGTERM after taking the messages already
 
 Log time: in lockstep, the recorder's clock is the sim time of the step a message belongs to,
 read from its header stamp (every topic of the graph is stamped t_k); a message without a stamp
-gets the latest /clock. In real time, log time is the time of receipt. /rosout and
-/parameter_events are left out by default (parameter ``bag.exclude``): they carry wall-clock
-logs that would make two identical runs differ.
+gets the latest /clock. In real time, log time is the time of receipt. /rosout is left out by
+default (parameter ``bag.exclude``): it carries wall-clock logs that would make two identical
+runs differ.
+
+/parameter_events is recorded, in both time modes, but only the events that change or delete a
+parameter: a live change (``ros2 param set``) is in the bag with the node, the parameter, its
+new value and the node's time of the change (the event's stamp); its log time is the step
+(lockstep: the latest /clock) or the time (real time) it was recorded at. The events a node
+publishes while it declares its parameters at start are left out: the scenario's parameters
+are the bag's own (metadata), and which of those events reach the recorder depends on
+discovery, so keeping them would make two identical lockstep runs differ.
 """
 
 from __future__ import annotations
@@ -20,13 +28,16 @@ import signal
 import struct
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from .. import protocol as proto
@@ -53,10 +64,35 @@ _DRAIN_MAX = 5.0
 """After a stop request, the longest the recorder goes on taking delivered messages (s)."""
 
 
+PARAMETER_EVENTS = "/parameter_events"
+
+
+def is_parameter_change(data: bytes) -> bool:
+    """Whether a serialized rcl_interfaces/msg/ParameterEvent changes or deletes a parameter
+    (and is not only a node declaring its parameters at start)."""
+    event = deserialize_message(data, ParameterEvent)
+    return bool(event.changed_parameters or event.deleted_parameters)
+
+
 def message_class(msgtype: str) -> type:
     """The rclpy message class of 'pkg/msg/Name'."""
     package, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+@dataclass(slots=True)
+class _Recorded:
+    """A recorded topic: its name, type, offered QoS (YAML), where its stamp is (None: it
+    has none), whether it is /clock, an optional test its messages must pass (``keep``) and
+    its handle in the bag (None until it is registered)."""
+
+    topic: str
+    msgtype: str
+    qos: str
+    offset: int | None
+    is_clock: bool
+    keep: Callable[[bytes], bool] | None = None
+    handle: int | None = None
 
 
 class BagRecorderNode(Node):
@@ -65,9 +101,7 @@ class BagRecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("bag_recorder_node")
         path = self._param("bag.path", "", "Bag directory to create (must not hold a bag)")
-        exclude = self._param(
-            "bag.exclude", "^/(rosout|parameter_events)$", "Regex of topics not to record"
-        )
+        exclude = self._param("bag.exclude", "^/rosout$", "Regex of topics not to record")
         mode = self._param("scenario.time_mode", "lockstep", "lockstep: log time = sim time")
         max_size = self._number(
             "bag.max_bag_size", 0,
@@ -101,7 +135,7 @@ class BagRecorderNode(Node):
         self.bag = BagWriter(path, max_bag_size=max_size, max_bag_duration=max_duration,
                              chunk_size=chunk_size, compression=compression)
         self.subs: dict[str, object] = {}
-        self._takers: list[tuple] = []
+        self._takers: list[tuple[Callable, type, _Recorded]] = []
         self.clock_ns = 0
         self.received = 0
         self.last_receipt = time.monotonic()
@@ -148,30 +182,38 @@ class BagRecorderNode(Node):
                 durability=dur.TRANSIENT_LOCAL if latched else dur.VOLATILE,
             )
             msgtype = types[0]
-            handle = self.bag.add_topic(topic, msgtype, qos_yaml(*profiles))
-            offset = _STAMP_OFFSET.get(msgtype)
-            is_clock = topic == proto.CLOCK_TOPIC
+            rec = _Recorded(topic, msgtype, qos_yaml(*profiles), _STAMP_OFFSET.get(msgtype),
+                            topic == proto.CLOCK_TOPIC)
+            if topic == PARAMETER_EVENTS:
+                rec.keep = is_parameter_change  # registered in the bag at its first change
+            else:
+                rec.handle = self.bag.add_topic(topic, msgtype, rec.qos)
             sub = self.create_subscription(
-                message_class(msgtype), topic,
-                lambda data, h=handle, o=offset, c=is_clock: self.on_message(h, o, c, data),
+                message_class(msgtype), topic, lambda data, r=rec: self.on_message(r, data),
                 qos, raw=True,
             )
             self.subs[topic] = sub
-            self._takers.append((sub.handle.take_message, sub.msg_type, handle, offset, is_clock))
+            self._takers.append((sub.handle.take_message, sub.msg_type, rec))
 
     def drain(self) -> int:
         """Take every message waiting in every subscription (oldest first per topic)."""
         n = 0
-        for take, msg_type, handle, offset, is_clock in self._takers:
+        for take, msg_type, rec in self._takers:
             while True:
                 got = take(msg_type, True)
                 if got is None:
                     break
-                self.on_message(handle, offset, is_clock, got[0])
+                self.on_message(rec, got[0])
                 n += 1
         return n
 
-    def on_message(self, handle: int, offset: int | None, is_clock: bool, data: bytes) -> None:
+    def on_message(self, rec: _Recorded, data: bytes) -> None:
+        """Write one message of a recorded topic (unless the topic's ``keep`` refuses it)."""
+        if rec.keep is not None and not rec.keep(data):
+            return
+        if rec.handle is None:
+            rec.handle = self.bag.add_topic(rec.topic, rec.msgtype, rec.qos)
+        handle, offset, is_clock = rec.handle, rec.offset, rec.is_clock
         stamp = None
         if self.lockstep and offset is not None and len(data) >= offset + 8:
             sec, nsec = _TIME.unpack_from(data, offset)
