@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from mcap.records import Chunk, Message
@@ -18,6 +20,8 @@ from ddmr_formation_ros.bag.reader import open_bag
 
 REPO = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "ddmr_formation_ros.cli.main"]
+LOGS = "logs"  # the node logs' folder in the bag directory
+_PROGRESS = re.compile(r"progress t=([0-9.]+)")
 
 
 def unique_config(tmp_path: Path, scenario: str) -> Path:
@@ -107,3 +111,72 @@ def complete_chunk_messages(path: Path) -> int:
         except Exception:  # the file ends inside a record header: the chunks before it count
             pass
     return n
+
+
+# -- running graphs -----------------------------------------------------------------------
+def sim_time(log: Path) -> float:
+    """The latest time (s) the planner reported in its log, -1 before the first report."""
+    if not log.exists():
+        return -1.0
+    found = _PROGRESS.findall(log.read_text(errors="replace"))
+    return float(found[-1]) if found else -1.0
+
+
+def wait_progress(proc: subprocess.Popen, log: Path, t: float, timeout: float = 90.0) -> float:
+    """Wait until the planner reports time >= t (s); returns the time it reported."""
+    deadline = time.monotonic() + timeout
+    while (now := sim_time(log)) < t:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"the graph did not reach t = {t} s: {log}"
+        time.sleep(0.02)
+    return now
+
+
+def wait_started(proc: subprocess.Popen, log: Path, timeout: float = 90.0) -> None:
+    """Real time: wait until the planner has started the run ("all peers matched: starting";
+    its progress lines come every 100 ticks, which take long on a loaded machine)."""
+    deadline = time.monotonic() + timeout
+    while not (log.exists() and "all peers matched: starting" in log.read_text()):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"the real-time run did not start: {log}"
+        time.sleep(0.02)
+
+
+@contextlib.contextmanager
+def launch_graph(tmp_path: Path, scenario: str,
+                 *args: str) -> Iterator[tuple[subprocess.Popen, Path]]:
+    """``ddmr-formation launch`` on a unique copy of ``scenario``, bag tmp_path/run; yields
+    (process, config path). Afterwards every process carrying the path is gone."""
+    cfg = unique_config(tmp_path, scenario)
+    cmd = [*CLI, "launch", "--config", str(cfg), "--bag", str(tmp_path / "run"), "--quiet", *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=REPO, stdin=subprocess.DEVNULL)
+    try:
+        yield proc, cfg
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        kill_all(str(cfg))
+    assert not wait_gone(str(cfg)), "processes left behind"
+
+
+def wait_recorded(topics: list[str], timeout: float = 60.0) -> None:
+    """Wait until the recorder subscribes to every topic. In real time nothing waits for it
+    (README, Faults), so a test that needs a topic in the bag from some moment on waits for
+    this first (asked of the ROS graph by a node of the test's own)."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("fault_test_probe", context=context)
+    try:
+        deadline = time.monotonic() + timeout
+        while missing := [t for t in topics if not any(
+                i.node_name == "bag_recorder_node"
+                for i in node.get_subscriptions_info_by_topic(t))]:
+            assert time.monotonic() < deadline, f"the recorder never subscribed to {missing}"
+            time.sleep(0.1)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)

@@ -25,18 +25,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from rosbags.highlevel import AnyReader
 from support import (
     CLI,
+    LOGS,
     REPO,
     assert_consecutive_steps,
     kill_all,
+    launch_graph,
     payloads,
     processes_with,
     run_cli,
+    sim_time,
     unique_config,
     wait_gone,
+    wait_progress,
+    wait_recorded,
+    wait_started,
 )
 
 from ddmr_formation_ros.bag.reader import open_bag, read_run
@@ -46,39 +51,9 @@ from ddmr_formation_ros.settings import load_settings
 pytestmark = pytest.mark.slow
 
 STEP_TIMEOUT = 2.0  # s, scenario.step_timeout of the lockstep tests
-LOGS = "logs"  # the node logs' folder in the bag directory
-_PROGRESS = re.compile(r"progress t=([0-9.]+)")
 
 
 # -- helpers -----------------------------------------------------------------------------------
-def _sim_time(log: Path) -> float:
-    """The latest time (s) the planner reported in its log, -1 before the first report."""
-    if not log.exists():
-        return -1.0
-    found = _PROGRESS.findall(log.read_text(errors="replace"))
-    return float(found[-1]) if found else -1.0
-
-
-def _wait_progress(proc: subprocess.Popen, log: Path, t: float, timeout: float = 90.0) -> float:
-    """Wait until the planner reports time >= t (s); returns the time it reported."""
-    deadline = time.monotonic() + timeout
-    while (now := _sim_time(log)) < t:
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, f"the graph did not reach t = {t} s: {log}"
-        time.sleep(0.02)
-    return now
-
-
-def _wait_started(proc: subprocess.Popen, log: Path, timeout: float = 90.0) -> None:
-    """Real time: wait until the planner has started the run ("all peers matched: starting";
-    its progress lines come every 100 ticks, which take long on a loaded machine)."""
-    deadline = time.monotonic() + timeout
-    while not (log.exists() and "all peers matched: starting" in log.read_text()):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, f"the real-time run did not start: {log}"
-        time.sleep(0.02)
-
-
 def _pid_of(marker: str, executable: str, namespace: str = "") -> int:
     """The pid of the one process of ``executable`` in ``namespace`` carrying ``marker``."""
     module = NODE_MODULES[executable]
@@ -88,45 +63,8 @@ def _pid_of(marker: str, executable: str, namespace: str = "") -> int:
     return found[0]
 
 
-@contextlib.contextmanager
-def _launch(tmp_path: Path, scenario: str, *args: str) -> Iterator[tuple[subprocess.Popen, Path]]:
-    """``ddmr-formation launch`` on a unique copy of ``scenario``, bag tmp_path/run; yields
-    (process, config path). Afterwards every process carrying the path is gone."""
-    cfg = unique_config(tmp_path, scenario)
-    cmd = [*CLI, "launch", "--config", str(cfg), "--bag", str(tmp_path / "run"), "--quiet", *args]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=REPO, stdin=subprocess.DEVNULL)
-    try:
-        yield proc, cfg
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-        kill_all(str(cfg))
-    assert not wait_gone(str(cfg)), "processes left behind"
-
-
 ROBOT_TOPICS = [f"/{r}/{t}" for r in ("robot1", "robot2", "robot3")
                 for t in ("ground_truth", "odom", "joint_states", "wheel_torque_cmd", "reference")]
-
-
-def _wait_recorded(topics: list[str], timeout: float = 60.0) -> None:
-    """Wait until the recorder subscribes to every topic. In real time nothing waits for it
-    (README, Faults), so a test that needs a topic in the bag from some moment on waits for
-    this first (asked of the ROS graph by a node of the test's own)."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("fault_test_probe", context=context)
-    try:
-        deadline = time.monotonic() + timeout
-        while missing := [t for t in topics if not any(
-                i.node_name == "bag_recorder_node"
-                for i in node.get_subscriptions_info_by_topic(t))]:
-            assert time.monotonic() < deadline, f"the recorder never subscribed to {missing}"
-            time.sleep(0.1)
-    finally:
-        node.destroy_node()
-        rclpy.shutdown(context=context)
 
 
 def _finish(proc: subprocess.Popen, timeout: float = 60.0) -> str:
@@ -161,12 +99,12 @@ def _opens_in_rosbags(bag: Path) -> int:
 ])
 def test_sigkill_in_lockstep(tmp_path: Path, executable: str, namespace: str) -> None:
     bag = tmp_path / "run"
-    with _launch(tmp_path, "circle", "--duration", "60",
+    with launch_graph(tmp_path, "circle", "--duration", "60",
                  "-p", f"scenario.step_timeout:={STEP_TIMEOUT}") as (proc, cfg):
         log = tmp_path / "run" / LOGS / "formation_planner_node.log"
-        _wait_progress(proc, log, 1.0)
+        wait_progress(proc, log, 1.0)
         os.kill(_pid_of(str(cfg), executable, namespace), signal.SIGKILL)
-        killed_at = _sim_time(log)
+        killed_at = sim_time(log)
         err = _finish(proc)
         assert proc.returncode == 1, err
         assert f"launch: node {namespace}/{executable} was killed by SIGKILL" in err
@@ -199,9 +137,9 @@ def _stamps(bag: Path, topics: list[str]) -> dict[str, np.ndarray]:
 def test_sigkill_in_real_time(tmp_path: Path, executable: str, namespace: str,
                               topic: str) -> None:
     bag = tmp_path / "run"
-    with _launch(tmp_path, "circle", "--realtime", "--duration", "30") as (proc, cfg):
-        _wait_started(proc, tmp_path / "run" / LOGS / "formation_planner_node.log")
-        _wait_recorded(ROBOT_TOPICS)
+    with launch_graph(tmp_path, "circle", "--realtime", "--duration", "30") as (proc, cfg):
+        wait_started(proc, tmp_path / "run" / LOGS / "formation_planner_node.log")
+        wait_recorded(ROBOT_TOPICS)
         time.sleep(1.0)
         os.kill(_pid_of(str(cfg), executable, namespace), signal.SIGKILL)
         killed_at = time.time()
@@ -249,11 +187,11 @@ def test_real_time_controller_without_reference_stops_its_robot(tmp_path: Path) 
     controller commands zero torque and the robots (with friction) come to rest; after SIGCONT
     control resumes and the run ends normally."""
     bag = tmp_path / "run"
-    with _launch(tmp_path, "circle_disturbed", "--realtime", "--duration", "9",
+    with launch_graph(tmp_path, "circle_disturbed", "--realtime", "--duration", "9",
                  "-p", f"graph.input_timeout:={INPUT_TIMEOUT}") as (proc, cfg):
         logs = tmp_path / "run" / LOGS
-        _wait_started(proc, logs / "formation_planner_node.log")
-        _wait_recorded(ROBOT_TOPICS)
+        wait_started(proc, logs / "formation_planner_node.log")
+        wait_recorded(ROBOT_TOPICS)
         time.sleep(1.0)
         planner = _pid_of(str(cfg), "formation_planner_node")
         os.kill(planner, signal.SIGSTOP)
@@ -263,7 +201,7 @@ def test_real_time_controller_without_reference_stops_its_robot(tmp_path: Path) 
         finally:
             os.kill(planner, signal.SIGCONT)
         continued_at = time.time()
-        ran = _sim_time(logs / "formation_planner_node.log")
+        ran = sim_time(logs / "formation_planner_node.log")
         assert ran < 8.0, f"the pause came too late to see control resume (t = {ran} s)"
         err = _finish(proc)
         assert proc.returncode == 0, err
@@ -299,10 +237,10 @@ def test_sigstopped_plant_in_lockstep(tmp_path: Path) -> None:
     time out naming the input and robot they waited for, the launcher reports it and the
     stopped plant, and the clean-up ends the stopped process too."""
     bag = tmp_path / "run"
-    with _launch(tmp_path, "circle", "--duration", "60",
+    with launch_graph(tmp_path, "circle", "--duration", "60",
                  "-p", f"scenario.step_timeout:={STEP_TIMEOUT}") as (proc, cfg):
         log = tmp_path / "run" / LOGS / "formation_planner_node.log"
-        _wait_progress(proc, log, 1.0)
+        wait_progress(proc, log, 1.0)
         os.kill(_pid_of(str(cfg), "plant_node", "/robot2"), signal.SIGSTOP)
         stopped_at = time.monotonic()
         err = _finish(proc)
@@ -535,7 +473,7 @@ def lossy_run(tmp_path_factory: pytest.TempPathFactory) -> _LossyRun:
                                 cwd=REPO, stdin=subprocess.DEVNULL, env={**os.environ, **net.env})
         try:
             log = bag / LOGS / "formation_planner_node.log"
-            _wait_started(proc, log)
+            wait_started(proc, log)
             time.sleep(1.0)
             net.loss(0.05)
             lossy_from = time.time()
