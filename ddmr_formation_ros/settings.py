@@ -65,6 +65,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "Lockstep: how long a node waits for an input before it gives up (s), > 0",
     ),
     _P(
+        "scenario.pace",
+        DOUBLE,
+        0.0,
+        "Lockstep: run at most this many times real time (0 = as fast as possible), >= 0; "
+        "scenario.control_period / pace must stay below scenario.step_timeout",
+    ),
+    _P(
         "formation.marker_period",
         DOUBLE,
         0.1,
@@ -200,7 +207,8 @@ SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
 
 @dataclass(frozen=True, slots=True)
 class ScenarioSettings:
-    """Run-wide settings: name, duration (s), periods (s), time mode and lockstep timeout (s)."""
+    """Run-wide settings: name, duration (s), periods (s), time mode, lockstep timeout (s) and
+    lockstep pace (times real time)."""
 
     name: str
     duration: float
@@ -210,6 +218,8 @@ class ScenarioSettings:
     step_timeout: float
     marker_period: float
     tf_period: float
+    pace: float = 0.0
+    """Lockstep: at most this many times real time (sim s per wall s); 0 = as fast as possible."""
 
     @property
     def period_ns(self) -> int:
@@ -461,15 +471,24 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
             "scenario.integration_step",
             f"must be <= scenario.control_period ({period}), got {substep}",
         )
+    step_timeout = _positive("scenario.step_timeout", v["scenario.step_timeout"])
+    pace = _nonnegative("scenario.pace", v["scenario.pace"])
+    if pace > 0 and period / pace >= step_timeout:
+        raise ParameterError(
+            "scenario.pace",
+            f"must be > scenario.control_period / scenario.step_timeout ({period / step_timeout:g}"
+            f"): a step of {period / pace:g} s wall time would time the nodes out, got {pace!r}",
+        )
     scenario = ScenarioSettings(
         name=_name("scenario.name", v["scenario.name"]),
         duration=duration,
         control_period=period,
         integration_step=substep,
         time_mode=_choice("scenario.time_mode", v["scenario.time_mode"], TIME_MODES),
-        step_timeout=_positive("scenario.step_timeout", v["scenario.step_timeout"]),
+        step_timeout=step_timeout,
         marker_period=_nonnegative("formation.marker_period", v["formation.marker_period"]),
         tf_period=_nonnegative("formation.tf_period", v["formation.tf_period"]),
+        pace=pace,
     )
     robot = RobotParams(
         **{

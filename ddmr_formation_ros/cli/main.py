@@ -111,6 +111,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
     overrides = _overrides(args)
     if args.realtime:
         overrides["scenario.time_mode"] = "realtime"
+    if args.pace is not None:
+        if args.realtime:
+            raise CliError("--pace: paces a lockstep run; a --realtime run keeps the wall clock")
+        overrides["scenario.pace"] = args.pace
     settings, params_file = load_settings(args.scenario, args.config, overrides)
     view = None if args.view is None else str(checked_address(args.view, "--view"))
     bag = None if args.no_bag else Path(args.bag or _default_bag(settings.scenario.name))
@@ -223,6 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bag", help="bag directory to create (default runs/<scenario>-<time>)")
     p.add_argument("--no-bag", action="store_true", help="run without the recorder")
     p.add_argument("--realtime", action="store_true", help="pace on the wall clock")
+    p.add_argument("--pace", type=float, metavar="X",
+                   help="lockstep at most X times real time, to watch it (scenario.pace; "
+                        "0 = as fast as possible, the default); the bag is the same")
     p.add_argument("--composed", action="store_true",
                    help="planner, controllers and plants in one process (several times faster)")
     p.add_argument("--only", action="append", metavar="PART",

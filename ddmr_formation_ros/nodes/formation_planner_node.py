@@ -3,7 +3,9 @@
 Lockstep: once it holds ground_truth stamped t_k from every robot, it publishes /clock = t_k,
 every robot's reference for t_k, the /formation/ topics and /tf, then advances the structure.
 It is the graph's time keeper: /clock carries the sim time (in real time the graph runs on the
-system clock and there is no /clock). It publishes /tf_static once, at its start.
+system clock and there is no /clock). It publishes /tf_static once, at its start. With
+scenario.pace X > 0 it publishes step k no earlier than t0 + t_k / X of wall time (t0: when step
+0 went out), so the run goes at most X times real time and publishes the same bytes.
 
 Real time: every period it moves the structure by the wall time elapsed. It starts only once
 every robot's controller tracks its slot (a wheel_torque_cmd carrying a wheel-speed
@@ -18,6 +20,8 @@ import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -27,6 +31,7 @@ from .. import protocol as proto
 from .. import wire
 from ..core.types import Pose2D
 from .base import EXIT_DIVERGED, FormationNode, finite, run_node
+from .pacing import Pacer
 
 
 class FormationPlannerNode(FormationNode):
@@ -81,6 +86,9 @@ class FormationPlannerNode(FormationNode):
         ]
         self.t0: float | None = None
         self.last_tick = 0.0
+        pace = s.scenario.pace
+        self.pacer = Pacer(pace) if self.lockstep and pace > 0 else None
+        self.steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.warm_up()
         stamp = 0 if self.lockstep else self.get_clock().now().nanoseconds
         for topic, msg in self.messages.static(stamp):  # transient local: late joiners get it
@@ -127,7 +135,25 @@ class FormationPlannerNode(FormationNode):
         if len(have) == len(self.robots):
             del self.truth[stamp]
             truth = [(stamp, have[r]) for r in self.robots]
-            self.when_open(lambda: self.publish_step(stamp, truth))
+            self.when_open(lambda: self.publish_paced(stamp, truth))
+
+    def publish_paced(self, stamp: int, truth: list[tuple[int, Pose2D]]) -> None:
+        """Lockstep: publish step k (stamped ``stamp``, int ns) now, or, with a pace, once the
+        wall clock reaches t0 + t_k / pace (a one-shot steady-clock timer; the node does not
+        count that wait against scenario.step_timeout: every input of the step is in)."""
+        delay = self.pacer.delay(stamp * 1e-9) if self.pacer is not None else 0.0
+        if delay <= 0.0:
+            self.publish_step(stamp, truth)
+            return
+        self.waiting(None)
+        timer = None
+
+        def due() -> None:
+            self.destroy_timer(timer)
+            if self.exit_code is None:
+                self.publish_step(stamp, truth)
+
+        timer = self.create_timer(delay, due, clock=self.steady)
 
     def on_command(self, robot: str, data: bytes) -> None:
         """Real time, before the start: a command with a wheel-speed reference means the

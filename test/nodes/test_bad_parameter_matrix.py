@@ -77,6 +77,7 @@ RANGES: dict[str, tuple[dict[str, Any], list[Any]] | None] = {
     "scenario.integration_step": ({}, [0.0, -0.001, 0.02]),  # 0.02 > control period
     "scenario.time_mode": ({}, ["sometimes", ""]),
     "scenario.step_timeout": ({}, [0.0, -1.0]),
+    "scenario.pace": ({}, [-1.0, 0.0005]),  # 0.0005: a step of 20 s > step_timeout
     "formation.marker_period": ({}, [-0.1]),
     "formation.tf_period": ({}, [-0.01]),
     "graph.record": None,  # a bool
