@@ -21,7 +21,7 @@ from .core.formation import StructureState
 from .core.noise import NoiseSettings
 from .core.robot import RobotParams
 from .core.stepper import RobotSample
-from .core.types import Pose2D, SlotReference
+from .core.types import Pose2D, SlotReference, wrap_angle
 from .markers import FormationView
 from .wire import Covariance, FrameTransform
 
@@ -35,6 +35,7 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 TIME_REFERENCE = "sensor_msgs/msg/TimeReference"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
 
 # Per-robot topics (relative names, resolved in the robot's namespace) and their types.
 GROUND_TRUTH, ODOM, JOINT_STATES, TORQUE_CMD, REFERENCE = (
@@ -53,6 +54,10 @@ ROBOT_TOPICS: dict[str, str] = {
     REFERENCE: TRAJECTORY,
     TORQUE_CMD: JOINT_STATE,
 }
+TRACKING_ERROR = "tracking_error"
+PLANNER_ROBOT_TOPICS: dict[str, str] = {TRACKING_ERROR: VECTOR3_STAMPED}
+"""Per-robot topics the planner publishes (it knows every robot's ground truth and slot):
+tracking_error, for plots (:func:`tracking_error_message`)."""
 CLOCK_TOPIC = "/clock"
 FORMATION_STATE = "/formation/state"
 FORMATION_PROGRESS = "/formation/progress"
@@ -97,7 +102,8 @@ def odom_consumers(mode: str, robots: Sequence[str], robot: str) -> int:
 def all_topics(robots: Sequence[str], lockstep: bool = True) -> list[tuple[str, str]]:
     """Every (topic, type) of a graph with these robots, in a fixed order (a real-time graph
     runs on the system clock: it has no /clock)."""
-    out = [(robot_topic(r, n), t) for r in robots for n, t in ROBOT_TOPICS.items()]
+    per_robot = {**ROBOT_TOPICS, **PLANNER_ROBOT_TOPICS}
+    out = [(robot_topic(r, n), t) for r in robots for n, t in per_robot.items()]
     return out + [(t, m) for t, m in GRAPH_TOPICS.items() if lockstep or t != CLOCK_TOPIC]
 
 
@@ -140,7 +146,8 @@ class StepClock:
 
 def topic_counts(robots: Sequence[str], clock: StepClock, steps: int) -> dict[str, int]:
     """Messages per topic of a complete lockstep run of ``steps`` control periods (steps + 1
-    stamps): one per stamp, the markers and /tf when due, /tf_static once."""
+    stamps): one per stamp (every robot's tracking_error too), the markers and /tf when due,
+    /tf_static once."""
     samples = steps + 1
     due = {FORMATION_MARKERS: clock.markers_due, TF_TOPIC: clock.tf_due}
     out = {}
@@ -200,6 +207,25 @@ def reference_messages(stamp: int, robots: Sequence[str], refs: Sequence[SlotRef
     return [
         (robot_topic(r, REFERENCE), wire.encode_reference(stamp, conv.base_link(r), ref))
         for r, ref in zip(robots, refs, strict=True)
+    ]
+
+
+def tracking_error(ref: SlotReference, pose: Pose2D) -> tuple[float, float, float]:
+    """(e_x, e_y, e_theta) of a robot against its slot, as core.metrics defines them: e_x =
+    x_d - x, e_y = y_d - y of the axle midpoint A (m, world frame), e_theta = wrap(theta_d -
+    theta) in [-pi, pi) (rad)."""
+    return ref.x - pose.x, ref.y - pose.y, wrap_angle(ref.theta - pose.yaw)
+
+
+def tracking_error_messages(stamp: int, robots: Sequence[str], refs: Sequence[SlotReference],
+                            truth: Sequence[tuple[int, Pose2D]]) -> list[tuple[str, bytes]]:
+    """Every robot's serialized /<robot>/tracking_error for ``stamp`` (ns): a Vector3Stamped in
+    frame world, x = e_x (m), y = e_y (m), z = heading error (rad), from its slot reference and
+    its ground truth (:func:`tracking_error`)."""
+    return [
+        (robot_topic(r, TRACKING_ERROR),
+         wire.encode_vector3_stamped(stamp, *tracking_error(ref, pose)))
+        for r, ref, (_, pose) in zip(robots, refs, truth, strict=True)
     ]
 
 
@@ -265,10 +291,11 @@ class PlannerMessages:
         truth: Sequence[tuple[int, Pose2D]],
     ) -> list[tuple[str, bytes]]:
         """Serialized /clock (lockstep only: real time runs on the system clock), every robot's
-        reference, the /formation/ topics and /tf of step k at ``stamp`` (int ns), from the
-        robots' ground truths (each with its own stamp, as decoded)."""
+        reference and tracking error, the /formation/ topics and /tf of step k at ``stamp``
+        (int ns), from the robots' ground truths (each with its own stamp, as decoded)."""
         out = [(CLOCK_TOPIC, wire.encode_clock(stamp))] if self.lockstep else []
         out += reference_messages(stamp, self.robots, refs)
+        out += tracking_error_messages(stamp, self.robots, refs, truth)
         st = structure
         speed = math.hypot(st.vx, st.vy)
         pose = Pose2D(st.x, st.y, st.psi, speed, st.psi_dot)

@@ -245,6 +245,25 @@ def encode_time_reference(stamp: int, time_ref: int, source: str) -> bytes:
     return st.pack(ENCAPSULATION, *divmod(stamp, _NS), *_EMPTY, *divmod(time_ref, _NS), ls, s)
 
 
+# --------------------------------------------------------------------------- Vector3Stamped
+@lru_cache(maxsize=8)
+def _vector3_stamped_layout(frame: str) -> tuple[struct.Struct, tuple]:
+    lay = _Layout()
+    lay.prim("i", 4)
+    lay.prim("I", 4)  # header.stamp
+    lay.string(frame)  # header.frame_id
+    lay.prim("d", 8, 3)  # vector: x, y, z
+    return lay.compile(), _str(frame)
+
+
+def encode_vector3_stamped(stamp: int, x: float, y: float, z: float,
+                           frame: str = WORLD_FRAME) -> bytes:
+    """geometry_msgs/Vector3Stamped: header (stamp ns, ``frame``) and vector (x, y, z), in
+    the units of what it carries."""
+    st, (lf, f) = _vector3_stamped_layout(frame)
+    return st.pack(ENCAPSULATION, *divmod(stamp, _NS), lf, f, x, y, z)
+
+
 # ------------------------------------------------------------------------------- TFMessage
 class FrameTransform(NamedTuple):
     """One geometry_msgs/TransformStamped: where frame ``child`` is in frame ``parent`` at

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from .errors import ParameterError, check_number
 from .estimator import PoseEstimator
 from .robot import RobotParams
-from .types import Pose2D, SlotReference, WheelState
+from .types import Pose2D, SlotReference, WheelState, wrap_angle
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,7 +220,7 @@ def sbc_slot(leader: Pose2D, offset: tuple[float, float]) -> SlotReference:
         u = speed / SBC_HEADING_SPEED
         w = u * u * (3.0 - 2.0 * u)
         gap = math.atan2(vy, vx) - th
-        gap = (gap + math.pi) % (2.0 * math.pi) - math.pi
+        gap = wrap_angle(gap)
         theta = th + w * gap
     else:
         theta = th

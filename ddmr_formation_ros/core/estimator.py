@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 from .errors import check_number
 from .robot import RobotParams
-from .types import Pose2D, WheelState
+from .types import Pose2D, WheelState, wrap_angle
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,10 +68,6 @@ class EstimatorSettings:
     def enabled(self) -> bool:
         """True when the measured pose is noisy (then the filter runs)."""
         return self.position_stddev > 0.0 or self.heading_stddev > 0.0
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class PoseEstimator:
@@ -169,13 +165,13 @@ class PoseEstimator:
         k20 = p02 * m00 + p12 * m01 + p22 * m02
         k21 = p02 * m01 + p12 * m11 + p22 * m12
         k22 = p02 * m02 + p12 * m12 + p22 * m22
-        n0, n1, n2 = pose.x - x, pose.y - y, _wrap(pose.yaw - th)
+        n0, n1, n2 = pose.x - x, pose.y - y, wrap_angle(pose.yaw - th)
         self.innovation = (n0, n1, n2)
         self.nis = (n0 * (m00 * n0 + m01 * n1 + m02 * n2) + n1 * (m01 * n0 + m11 * n1 + m12 * n2)
                     + n2 * (m02 * n0 + m12 * n1 + m22 * n2))
         x += k00 * n0 + k01 * n1 + k02 * n2
         y += k10 * n0 + k11 * n1 + k12 * n2
-        th = _wrap(th + k20 * n0 + k21 * n1 + k22 * n2)
+        th = wrap_angle(th + k20 * n0 + k21 * n1 + k22 * n2)
         self._p = (
             p00 - (k00 * p00 + k01 * p01 + k02 * p02),
             p01 - (k00 * p01 + k01 * p11 + k02 * p12),

@@ -7,10 +7,16 @@ are integer nanoseconds (``t_k = k * period_ns``) so that no float rounding ever
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 WHEEL_JOINTS: tuple[str, str] = ("right_wheel_joint", "left_wheel_joint")
 """Joint names of the two wheels, in the order of every 2-vector [right, left] in the core."""
+
+
+def wrap_angle(a: float) -> float:
+    """An angle (rad) wrapped into [-pi, pi) (the scalar form of core.metrics.wrap_angle)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True, slots=True)

@@ -45,6 +45,7 @@ _STAMP_OFFSET = {
     "trajectory_msgs/msg/MultiDOFJointTrajectory": 4,
     "rosgraph_msgs/msg/Clock": 4,
     "geometry_msgs/msg/PoseStamped": 4,
+    "geometry_msgs/msg/Vector3Stamped": 4,
     "visualization_msgs/msg/MarkerArray": 8,
     "tf2_msgs/msg/TFMessage": 8,
 }

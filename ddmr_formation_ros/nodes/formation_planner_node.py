@@ -1,7 +1,8 @@
 """formation_planner_node: moves the virtual structure and publishes every robot's reference.
 
 Lockstep: once it holds ground_truth stamped t_k from every robot, it publishes /clock = t_k,
-every robot's reference for t_k, the /formation/ topics and /tf, then advances the structure.
+every robot's reference and tracking error for t_k, the /formation/ topics and /tf, then advances
+the structure.
 It is the graph's time keeper: /clock carries the sim time (in real time the graph runs on the
 system clock and there is no /clock). It publishes /tf_static once, at its start. With
 scenario.pace X > 0 it publishes step k no earlier than t0 + t_k / X of wall time (t0: when step
@@ -19,6 +20,7 @@ import sys
 import time
 from typing import Any
 
+from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -54,7 +56,9 @@ class FormationPlannerNode(FormationNode):
             for r in self.robots
         }
         types = {proto.FORMATION_STATE: Odometry, proto.FORMATION_PROGRESS: TimeReference,
-                 proto.FORMATION_MARKERS: MarkerArray}
+                 proto.FORMATION_MARKERS: MarkerArray,
+                 **{proto.robot_topic(r, proto.TRACKING_ERROR): Vector3Stamped
+                    for r in self.robots}}
         if self.lockstep:
             types[proto.CLOCK_TOPIC] = Clock
         if proto.TF_AVAILABLE:

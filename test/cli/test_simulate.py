@@ -40,6 +40,7 @@ ROBOT_TYPES = {
     "joint_states": "sensor_msgs/msg/JointState",
     "wheel_torque_cmd": "sensor_msgs/msg/JointState",
     "reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+    "tracking_error": "geometry_msgs/msg/Vector3Stamped",  # published by the planner
 }
 GRAPH_TYPES = {
     "/clock": "rosgraph_msgs/msg/Clock",
