@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/config/foxglove", sorted(glob("config/foxglove/*.json"))),
     ],
     # The ROS 2 wheels (rclpy, message packages) are deliberately not listed: on a real ROS
     # install colcon must use the system rclpy; in the venv the Makefile installs them.
