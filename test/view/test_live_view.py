@@ -308,5 +308,6 @@ def test_play_view_serves_the_bag(outcome, tmp_path):
     with open_bag(outcome.bag) as b:
         recorded = {bytes(raw) for topic, _, _, raw in b.raw_messages() if topic == GT}
     got = [m[2] for m in client.messages if m[0] == GT]
-    assert len(got) > 100 and all(p in recorded for p in got)
+    assert len(got) > 100, (len(got), GT in client.by_topic, client.subscribed, err)
+    assert all(p in recorded for p in got)
 
