@@ -21,7 +21,7 @@ EXIT_INTERRUPTED = 130
 # Further subcommands, one module each under cli/, each with ``register(subparsers)`` that adds
 # its parser and sets ``func`` (a function of the parsed args returning the exit status).
 _COMMAND_MODULES: tuple[str, ...] = (
-    "plot", "play", "reindex", "bag_commands", "reproduce", "view", "tune",
+    "plot", "play", "reindex", "bag_commands", "reproduce", "view", "tune", "sweep",
 )
 
 
