@@ -140,12 +140,28 @@ def _cluster(workers: int) -> Iterator[tuple[str, list[subprocess.Popen]]]:
                 p.wait()
 
 
+def _wait_until_running_a_run(address: str, pid: int, timeout: float = 30.0) -> None:
+    """Wait until the scheduler has a sweep run on the worker of process ``pid``."""
+    from distributed import Client
+
+    with Client(address, timeout=10) as client:
+        (worker,) = [a for a, p in client.run(os.getpid).items() if p == pid]
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            keys = client.processing(workers=[worker]).get(worker, ())
+            if any(str(k).startswith("sweep-run-") for k in keys):
+                return
+            time.sleep(0.02)
+    pytest.fail("the worker never ran a sweep run")
+
+
 def test_scheduler_with_a_worker_killed_mid_sweep(tmp_path: Path, serial: str) -> None:
     out = tmp_path / "remote"
     with _cluster(2) as (address, workers):
         proc = _cli(*ARGS, "--scheduler", address, "--out", str(out))
-        done = _wait_for_parts(out, 1, proc)
-        assert proc.poll() is None and done < RUNS, "the sweep ended before the kill"
+        _wait_for_parts(out, 1, proc)
+        _wait_until_running_a_run(address, workers[0].pid)
+        assert proc.poll() is None and len(sweep.finished(out)) < RUNS, "ended before the kill"
         workers[0].send_signal(signal.SIGKILL)
         workers[0].wait()
         _, stderr = proc.communicate(timeout=60)
@@ -188,3 +204,23 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(
     assert len(lines) == 1 and named in lines[0] and lines[0].startswith(
         "ddmr-formation sweep: error:"), r.stderr
     assert not out.exists()
+
+
+def test_bags_one_per_run_and_the_same_rows(tmp_path: Path) -> None:
+    plan = sweep.SweepPlan(SCENARIO, (1,), {}, 0.5)
+    plain = sweep.execute(plan, tmp_path / "plain", show_progress=False)
+    bagged = sweep.execute(sweep.SweepPlan(SCENARIO, (1,), {}, 0.5, bags=True),
+                           tmp_path / "bags", show_progress=False)
+    assert bagged == plain
+    (run,) = plan.runs()
+    assert (tmp_path / "bags" / "bags" / run.run_id / "metadata.yaml").is_file()
+
+
+def test_a_run_without_bags_does_not_import_rclpy(tmp_path: Path) -> None:
+    code = (f"import sys; from pathlib import Path; from ddmr_formation_ros import sweep; "
+            f"sweep.execute(sweep.SweepPlan({SCENARIO!r}, (1,), {{}}, 0.2), "
+            f"Path({str(tmp_path)!r}), show_progress=False); "
+            f"assert 'rclpy' not in sys.modules, 'rclpy imported'")
+    r = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
