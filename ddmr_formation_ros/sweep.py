@@ -332,6 +332,8 @@ def plot(plan: SweepPlan, rows: Sequence[Mapping[str, Any]], out: Path) -> list[
         ax.set_ylabel(f"{robot}\nMSE (m²)")
         ax.grid(True, lw=0.4, alpha=0.5)
     axes[-1, 0].tick_params(axis="x", labelrotation=60, labelsize=7)
+    for tick in axes[-1, 0].get_xticklabels():
+        tick.set_horizontalalignment("right")
     axes[0, 0].set_title(f"{plan.scenario}: whole-run MSE over {len(plan.seeds)} seed(s)",
                          fontsize=10)
     fig.tight_layout()
