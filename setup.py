@@ -29,6 +29,8 @@ setup(
         "mcap-ros2-support",
         "foxglove-sdk",
     ],
+    # Optional: ``ddmr-formation sweep`` runs on Dask (pip install .[sweep]).
+    extras_require={"sweep": ["dask", "distributed"]},
     python_requires=">=3.11",
     zip_safe=True,
     maintainer="ddmr_formation_ros maintainers",
