@@ -15,6 +15,11 @@ PIP_FILTER := 2> >(grep -v "is ignored: it is neither a file nor a directory" >&
 PYTEST_TIMEOUT ?= 300
 PYTEST_ARGS ?=
 RUN_CMD ?= $(VENV)/bin/ddmr-formation launch --scenario circle
+CMAKE ?= cmake
+# The vendored interface packages PyPI has no wheel of, built into the venv by `make venv`.
+TF2_MSGS_SRC := interfaces/tf2_msgs
+TF2_MSGS_FILES := $(TF2_MSGS_SRC)/package.xml $(TF2_MSGS_SRC)/CMakeLists.txt $(wildcard $(TF2_MSGS_SRC)/msg/*.msg)
+TF2_MSGS_BUILD := $(VENV)/build/tf2_msgs
 
 # Every recipe sees these (ament_index_python finds packages through AMENT_PREFIX_PATH).
 export AMENT_PREFIX_PATH := $(VENV_ABS)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
@@ -34,11 +39,22 @@ help:
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml $(TF2_MSGS_FILES)
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	@echo "Installing dependencies into $(VENV) (about 1-2 minutes the first time)"
 	@$(PIP) install -r requirements.txt -r requirements-dev.txt $(PIP_FILTER)
 	@$(PIP) install -e . $(PIP_FILTER)
+	@# tf2_msgs (TFMessage for /tf, /tf_static) is no wheel on PyPI: generate and build it
+	@# against the installed ros-jazzy wheels (C and Python type support, ~15 s) and install
+	@# it into the venv like a wheel-installed interface package. Log: $(TF2_MSGS_BUILD)/build.log
+	@echo "Building the vendored tf2_msgs interface into $(VENV)"
+	@rm -rf $(TF2_MSGS_BUILD) && mkdir -p $(TF2_MSGS_BUILD)
+	@( $(CMAKE) -S $(TF2_MSGS_SRC) -B $(TF2_MSGS_BUILD) -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
+	    -DCMAKE_INSTALL_PREFIX=$(VENV_ABS) -DCMAKE_PREFIX_PATH=$(VENV_ABS) \
+	    -DPython3_EXECUTABLE=$(VENV_ABS)/bin/python \
+	  && $(CMAKE) --build $(TF2_MSGS_BUILD) -j 2 && $(CMAKE) --install $(TF2_MSGS_BUILD) \
+	) > $(TF2_MSGS_BUILD)/build.log 2>&1 || { tail -n 40 $(TF2_MSGS_BUILD)/build.log; exit 1; }
+	@$(VENV)/bin/python -c "from tf2_msgs.msg import TFMessage"
 	@# An editable install does not install data_files: expose the ament index marker,
 	@# package.xml and config/ from the source tree, so get_package_share_directory() works.
 	@mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/ddmr_formation_ros
