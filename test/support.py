@@ -80,11 +80,13 @@ def payloads(bag: Path) -> dict[tuple[str, int], bytes]:
 
 
 def assert_consecutive_steps(bag: Path, period_ns: int = 10_000_000) -> int:
-    """Every per-step topic holds the steps 0, 1, ..., n-1 without a gap; returns min n."""
+    """Every per-step topic holds the steps 0, 1, ..., n-1 without a gap; returns min n.
+
+    Not per step: the markers (every marker_period) and /tf_static (once, at the start)."""
     stamps: dict[str, list[int]] = {}
     with open_bag(bag) as b:
         for topic, _, log_time, _ in b.raw_messages():
-            if topic != "/formation/markers":
+            if topic not in ("/formation/markers", "/tf_static"):
                 stamps.setdefault(topic, []).append(log_time)
     assert stamps, f"{bag} holds no messages"
     for topic, ts in stamps.items():

@@ -22,12 +22,13 @@ from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import open_bag
 from ddmr_formation_ros.bag.reindex import reindex
 from ddmr_formation_ros.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from ddmr_formation_ros.protocol import TF_AVAILABLE
 from ddmr_formation_ros.settings import load_settings
 from ddmr_formation_ros.simulate import simulate
 
 DURATION = 6.0
 STEPS = round(DURATION / 0.01) + 1
-TOPICS = 19  # 5 per robot, /clock and 3 under /formation/
+TOPICS = 19 + (2 if TF_AVAILABLE else 0)  # 5 per robot, /clock, 3 under /formation/, /tf(_static)
 
 
 def _simulate(out: Path, **options: object) -> Path:

@@ -24,7 +24,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from ddmr_formation_ros import wire
+from ddmr_formation_ros import protocol, wire
 from ddmr_formation_ros.core.metrics import EFFORT_COLUMNS, format_value
 
 CLI = str(Path(sys.executable).with_name("ddmr-formation"))
@@ -47,9 +47,16 @@ GRAPH_TYPES = {
     "/formation/progress": "sensor_msgs/msg/TimeReference",
     "/formation/markers": "visualization_msgs/msg/MarkerArray",
 }
+TF_TYPES = (
+    {"/tf": "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage"}
+    if protocol.TF_AVAILABLE else {}
+)
+"""/tf every step (formation.tf_period 0), /tf_static once at t_0, where tf2_msgs is there
+(`make venv` builds it from interfaces/tf2_msgs)."""
 EXPECTED_TOPICS = {
     **{f"/{r}/{n}": t for r in ROBOTS for n, t in ROBOT_TYPES.items()},
     **GRAPH_TYPES,
+    **TF_TYPES,
 }
 WHEELS = ["right_wheel_joint", "left_wheel_joint"]
 
@@ -172,6 +179,8 @@ def test_bag_layout_and_metadata(runs: dict[str, Run], scenario: str) -> None:
     per_step = STEPS + 1
     expected = {t: per_step for t in EXPECTED_TOPICS}
     expected["/formation/markers"] = STEPS // MARKER_EVERY + 1
+    if TF_TYPES:
+        expected["/tf_static"] = 1
     assert counts == expected
     assert info["message_count"] == sum(expected.values())
     assert info["duration"]["nanoseconds"] == STEPS * D_NS
@@ -192,6 +201,9 @@ def test_topics_types_and_lockstep_stamps(runs: dict[str, Run], scenario: str) -
             elif conn.topic == "/formation/markers":
                 assert msg.markers
                 header_stamps = [m.header.stamp for m in msg.markers]
+            elif conn.topic in TF_TYPES:
+                assert msg.transforms
+                header_stamps = [t.header.stamp for t in msg.transforms]
             else:
                 header_stamps = [msg.header.stamp]
             for st in header_stamps:
@@ -212,6 +224,8 @@ def test_topics_types_and_lockstep_stamps(runs: dict[str, Run], scenario: str) -
     for topic in EXPECTED_TOPICS:
         if topic == "/formation/markers":
             assert stamps[topic] == steps[::MARKER_EVERY]
+        elif topic == "/tf_static":
+            assert stamps[topic] == [0]
         else:
             assert stamps[topic] == steps, topic
 
@@ -297,6 +311,7 @@ def test_bag_reads_with_mcap_ros2(runs: dict[str, Run], scenario: str) -> None:
             assert decoded is not None
             if channel.topic != "/clock":
                 stamp = (decoded.markers[0].header.stamp if channel.topic == "/formation/markers"
+                         else decoded.transforms[0].header.stamp if channel.topic in TF_TYPES
                          else decoded.header.stamp)
                 assert stamp.sec * 1_000_000_000 + stamp.nanosec == message.log_time
             count += 1

@@ -136,11 +136,12 @@ def _finish(proc: subprocess.Popen, timeout: float = 60.0) -> str:
 
 
 def _per_step_counts(bag: Path) -> dict[str, int]:
-    """Messages per topic of a lockstep bag (the markers left out: not every step)."""
+    """Messages per topic of a lockstep bag (the markers and /tf_static left out: not every
+    step)."""
     counts: dict[str, int] = {}
     with open_bag(bag) as b:
         for topic, _, _, _ in b.raw_messages():
-            if topic != "/formation/markers":
+            if topic not in ("/formation/markers", "/tf_static"):
                 counts[topic] = counts.get(topic, 0) + 1
     return counts
 
