@@ -332,6 +332,7 @@ def test_start_offset_and_exclusions(source, tmp_path, ros):
     expected = {topic: [(t, b) for t, b in messages if t >= offset_ns]
                 for topic, messages in original.items()
                 if topic != "/formation/markers" and not topic.startswith("/robot3/")}
+    expected = {topic: messages for topic, messages in expected.items() if messages}  # /tf_static
     assert sorted(replayed) == sorted(expected)
     for topic, messages in expected.items():
         assert replayed[topic] == messages, topic
