@@ -32,12 +32,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ddmr_formation_ros import wire
 from ddmr_formation_ros.core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
-
-WORLD_FRAME = "world"
-"""Fixed frame of every pose, reference and marker."""
-
-FORMATION_FRAME = "formation"
-"""Child frame of the virtual structure's state."""
+from ddmr_formation_ros.wire import FORMATION_FRAME, WORLD_FRAME, base_link
 
 _NS_PER_S = 1_000_000_000
 _WHEEL_NAMES = list(WHEEL_JOINTS)
@@ -121,11 +116,6 @@ def stamp_ns(msg_time: Time) -> int:
 def _set_stamp(header_stamp: Time, ns: int) -> None:
     """Write ``ns`` (int ns) into an existing Time message in place."""
     header_stamp.sec, header_stamp.nanosec = divmod(ns, _NS_PER_S)
-
-
-def base_link(robot: str) -> str:
-    """Return the body frame of ``robot`` (e.g. ``'robot2/base_link'``), no leading slash."""
-    return f"{robot.strip('/')}/base_link"
 
 
 # ------------------------------------------------------------------------------ state and odom

@@ -2,6 +2,11 @@
 
 Nodes and the offline simulation both build their messages here, so ``simulate`` writes the
 same topics, types, stamps and payloads as the lockstep graph (docs/interfaces.md).
+
+ROS-free: the QoS of each topic is a plain :class:`QosSpec`; the rclpy profiles the nodes use
+(``LOCKSTEP_QOS``, ``REALTIME_INPUT_QOS``, ``TF_STATIC_QOS``, :func:`offered_qos`,
+:func:`input_qos`) are built from them when first asked for, so that only a process that runs
+a node imports rclpy.
 """
 
 from __future__ import annotations
@@ -10,11 +15,9 @@ import importlib.util
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from functools import cache
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-from . import conversions as conv
 from . import wire
 from .core.control import ControlOutput
 from .core.formation import StructureState
@@ -26,6 +29,8 @@ from .markers import FormationView
 from .wire import Covariance, FrameTransform
 
 if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
+
     from .settings import ScenarioSettings, Settings
 
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -193,7 +198,7 @@ def plant_messages(
 
     ``covariance``: the odom's pose and twist covariances (:func:`odom_covariance`); the ground
     truth is exact (zero covariances)."""
-    child = conv.base_link(robot)
+    child = wire.base_link(robot)
     return [
         (GROUND_TRUTH, wire.encode_odometry(stamp, child, sample.ground_truth)),
         (ODOM, wire.encode_odometry(stamp, child, sample.odom, wire.WORLD_FRAME, *covariance)),
@@ -205,7 +210,7 @@ def reference_messages(stamp: int, robots: Sequence[str], refs: Sequence[SlotRef
                        ) -> list[tuple[str, bytes]]:
     """Every robot's serialized reference for ``stamp`` (ns)."""
     return [
-        (robot_topic(r, REFERENCE), wire.encode_reference(stamp, conv.base_link(r), ref))
+        (robot_topic(r, REFERENCE), wire.encode_reference(stamp, wire.base_link(r), ref))
         for r, ref in zip(robots, refs, strict=True)
     ]
 
@@ -241,7 +246,7 @@ def static_transforms(stamp: int, robots: Sequence[str], params: RobotParams
     angles are in joint_states)."""
     r, b = params.wheel_radius, params.half_axle
     return [
-        FrameTransform(stamp, conv.base_link(robot), wheel_frame(robot, side), 0.0, y, r, 0.0)
+        FrameTransform(stamp, wire.base_link(robot), wheel_frame(robot, side), 0.0, y, r, 0.0)
         for robot in robots
         for side, y in (("right", -b), ("left", b))
     ]
@@ -253,11 +258,11 @@ def dynamic_transforms(stamp: int, robots: Sequence[str], structure: StructureSt
     stamp of its ground truth) and world -> formation, the virtual structure's centre and
     heading psi, stamped ``stamp`` (int ns)."""
     out = [
-        FrameTransform(t, wire.WORLD_FRAME, conv.base_link(r), p.x, p.y, 0.0, p.yaw)
+        FrameTransform(t, wire.WORLD_FRAME, wire.base_link(r), p.x, p.y, 0.0, p.yaw)
         for r, (t, p) in zip(robots, truth, strict=True)
     ]
     st = structure
-    out.append(FrameTransform(stamp, wire.WORLD_FRAME, conv.FORMATION_FRAME, st.x, st.y, 0.0,
+    out.append(FrameTransform(stamp, wire.WORLD_FRAME, wire.FORMATION_FRAME, st.x, st.y, 0.0,
                               st.psi))
     return out
 
@@ -299,7 +304,7 @@ class PlannerMessages:
         st = structure
         speed = math.hypot(st.vx, st.vy)
         pose = Pose2D(st.x, st.y, st.psi, speed, st.psi_dot)
-        out.append((FORMATION_STATE, wire.encode_odometry(stamp, conv.FORMATION_FRAME, pose)))
+        out.append((FORMATION_STATE, wire.encode_odometry(stamp, wire.FORMATION_FRAME, pose)))
         s_ns = round(st.s * 1e9)
         out.append((FORMATION_PROGRESS,
                     wire.encode_time_reference(stamp, s_ns, "virtual_structure")))
@@ -327,12 +332,35 @@ def stop_message(stamp: int) -> tuple[str, bytes]:
     return TORQUE_CMD, wire.encode_torque_command(stamp, 0.0, 0.0)
 
 
-LOCKSTEP_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+class _NoDuration(NamedTuple):
+    """An unspecified QoS duration (0 ns: the middleware's default, reported infinite)."""
+
+    nanoseconds: int = 0
+
+
+_UNSPECIFIED = _NoDuration()
+
+@dataclass(frozen=True, slots=True)
+class QosSpec:
+    """A QoS profile without rclpy: the policies by rosbag2's lower-case names.
+
+    Offers what :func:`ddmr_formation_ros.bag.writer.qos_yaml` reads (durations unspecified,
+    liveliness the system default), so ``simulate`` writes the same offered_qos_profiles as
+    the graph; :func:`ros_profile` turns it into an rclpy ``QoSProfile`` for the nodes.
+    """
+
+    history: str
+    depth: int
+    reliability: str
+    durability: str
+    liveliness: str = "system_default"
+    deadline: _NoDuration = _UNSPECIFIED
+    lifespan: _NoDuration = _UNSPECIFIED
+    liveliness_lease_duration: _NoDuration = _UNSPECIFIED
+    avoid_ros_namespace_conventions: bool = False
+
+
+LOCKSTEP = QosSpec("keep_last", 10000, "reliable", "volatile")
 """Every topic of the graph: reliable, volatile, keep last 10000.
 
 Reliable, so no step is ever lost; volatile, so a late joiner never gets old steps. For the
@@ -347,12 +375,7 @@ RECORDER_DEPTH = 10000
 absorb the bursts it takes while it writes (same depth as the publishers keep)."""
 
 
-REALTIME_INPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
+REALTIME_INPUT = QosSpec("keep_last", 1, "best_effort", "volatile")
 """What a node subscribes its inputs with in real time: best effort, keep last 1.
 
 Real time acts on the latest value: a lost sample is not worth waiting for. A reliable reader
@@ -362,21 +385,55 @@ of the same reliable publisher gets the next sample as soon as it arrives. The p
 reliable, so the recorder (a reliable reader) still records every message."""
 
 
-TF_STATIC_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+TF_STATIC = QosSpec("keep_last", 1, "reliable", "transient_local")
 """/tf_static, as tf2's static broadcaster offers it: reliable, transient local, keep last 1:
 published once, every late joiner (RViz, the recorder) still gets it."""
 
 
-def offered_qos(topic: str) -> QoSProfile:
+def offered_qos_spec(topic: str) -> QosSpec:
     """The QoS the graph's publisher of ``topic`` offers."""
-    return TF_STATIC_QOS if topic == TF_STATIC_TOPIC else LOCKSTEP_QOS
+    return TF_STATIC if topic == TF_STATIC_TOPIC else LOCKSTEP
+
+
+def input_qos_spec(realtime: bool) -> QosSpec:
+    """The QoS a node of the graph subscribes its inputs with (lockstep: as offered)."""
+    return REALTIME_INPUT if realtime else LOCKSTEP
+
+
+@cache
+def ros_profile(spec: QosSpec) -> QoSProfile:
+    """The rclpy ``QoSProfile`` of ``spec`` (imports rclpy: for the nodes only)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy[spec.history.upper()],
+        depth=spec.depth,
+        reliability=ReliabilityPolicy[spec.reliability.upper()],
+        durability=DurabilityPolicy[spec.durability.upper()],
+    )
+
+
+def offered_qos(topic: str) -> QoSProfile:
+    """The rclpy QoS the graph's publisher of ``topic`` offers (:func:`offered_qos_spec`)."""
+    return ros_profile(offered_qos_spec(topic))
 
 
 def input_qos(realtime: bool) -> QoSProfile:
-    """The QoS a node of the graph subscribes its inputs with (lockstep: as offered)."""
-    return REALTIME_INPUT_QOS if realtime else LOCKSTEP_QOS
+    """The rclpy QoS a node subscribes its inputs with (:func:`input_qos_spec`)."""
+    return ros_profile(input_qos_spec(realtime))
+
+
+_ROS_PROFILES = {
+    "LOCKSTEP_QOS": LOCKSTEP,
+    "REALTIME_INPUT_QOS": REALTIME_INPUT,
+    "TF_STATIC_QOS": TF_STATIC,
+}
+"""The rclpy profiles this module offers as attributes, built on first access."""
+
+
+def __getattr__(name: str) -> Any:
+    """``LOCKSTEP_QOS``, ``REALTIME_INPUT_QOS``, ``TF_STATIC_QOS``: the rclpy profiles of
+    :data:`LOCKSTEP`, :data:`REALTIME_INPUT` and :data:`TF_STATIC`, imported lazily."""
+    if name in _ROS_PROFILES:
+        return ros_profile(_ROS_PROFILES[name])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -54,6 +54,13 @@ from typing import Any
 
 from .analysis import PushFigures
 from .core.metrics import EFFORT_COLUMNS, SMOOTH_AFTER, Metrics, RobotMetrics, format_value
+from .scenarios import (
+    MAIN_SCENARIOS,
+    N_ROBOT_SCENARIOS,
+    OPTIONAL_SCENARIOS,
+    OTHER_SCENARIOS,
+    PUSH_SCENARIOS,
+)
 from .settings import SPECS, Settings, check_type, config_dir, load_settings
 
 __all__ = [
@@ -70,18 +77,6 @@ __all__ = [
     "reproduce",
     "select_scenarios",
 ]
-
-MAIN_SCENARIOS: tuple[str, ...] = ("circle", "circle_disturbed", "eight", "eight_disturbed")
-"""The paper's four runs (docs/model.md section 5), in the order of the table."""
-PUSH_SCENARIOS: tuple[str, ...] = ("circle_push_vs", "circle_push_vs_open", "circle_push_sbc")
-"""A follower pushed off the circle: virtual structure with and without formation feedback,
-and leader-follower control (optional)."""
-N_ROBOT_SCENARIOS: tuple[str, ...] = ("five_wedge", "ten_polygon")
-"""Formations of more than three robots (optional)."""
-OTHER_SCENARIOS: tuple[str, ...] = ("morph", "lemniscate")
-"""A formation changing shape, and the lemniscate trajectory (optional)."""
-OPTIONAL_SCENARIOS: tuple[str, ...] = PUSH_SCENARIOS + N_ROBOT_SCENARIOS + OTHER_SCENARIOS
-"""Run and reported only when config/<name>.yaml exists."""
 
 PAPER_BEST_UNDISTURBED = (4.5152e-10, 3.3945e-10)
 """The paper's best undisturbed (MSE e_x, MSE e_y) (m^2)."""

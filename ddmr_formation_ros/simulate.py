@@ -42,7 +42,7 @@ def simulate(
     )
     with BagWriter(out, **(bag_options or {})) as bag:
         handles = {
-            topic: bag.add_topic(topic, msgtype, qos_yaml(protocol.offered_qos(topic)))
+            topic: bag.add_topic(topic, msgtype, qos_yaml(protocol.offered_qos_spec(topic)))
             for topic, msgtype in protocol.all_topics(robots)
         }
         write = bag.write

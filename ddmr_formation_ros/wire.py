@@ -29,10 +29,20 @@ from typing import NamedTuple
 from .core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
 
 WORLD_FRAME = "world"
+"""Fixed frame of every pose, reference and marker."""
+
+FORMATION_FRAME = "formation"
+"""Child frame of the virtual structure's state."""
+
 ENCAPSULATION = b"\x00\x01\x00\x00"
 _NS = 1_000_000_000
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")
+
+
+def base_link(robot: str) -> str:
+    """Return the body frame of ``robot`` (e.g. ``'robot2/base_link'``), no leading slash."""
+    return f"{robot.strip('/')}/base_link"
 
 
 class _Layout:

@@ -45,7 +45,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``reproduce`` subcommand to ``ddmr-formation``."""
-    from ..reproduce import MAIN_SCENARIOS, OPTIONAL_SCENARIOS
+    from ..scenarios import MAIN_SCENARIOS, OPTIONAL_SCENARIOS
 
     p = subparsers.add_parser(
         "reproduce",
