@@ -50,7 +50,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
@@ -61,6 +60,7 @@ from . import wire
 from .bag.errors import BagError
 from .bag.reader import RobotRun, open_bag, read_run
 from .core.metrics import wrap_angle
+from .provenance import read_custom_data
 
 __all__ = [
     "FIGURES",
@@ -191,19 +191,6 @@ class PlotData:
     def duration(self) -> float:
         """Time from the first to the last sample of any robot (s)."""
         return max(float(r.t[-1]) for r in self.robots)
-
-
-def _metadata_custom_data(path: Path) -> dict[str, str]:
-    """The bag's metadata ``custom_data`` as strings ({} when absent or unreadable)."""
-    meta = path / "metadata.yaml" if path.is_dir() else path.parent / "metadata.yaml"
-    try:
-        doc = yaml.safe_load(meta.read_text(encoding="utf-8"))
-        custom = doc["rosbag2_bagfile_information"].get("custom_data") or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
-        return {}
-    if not isinstance(custom, dict):
-        return {}
-    return {str(k): str(v) for k, v in custom.items() if v is not None}
 
 
 def _scenario_name(path: Path, custom: dict[str, str]) -> str:
@@ -385,7 +372,7 @@ def load_plot_data(
     refs, twists = _read_extra(bag_path, [r.name for r in runs])
     robots = [_series(r, t0_ns, refs[r.name], twists[r.name]) for r in runs]
 
-    custom = _metadata_custom_data(bag_path)
+    custom = read_custom_data(bag_path)
     fitted_r, fitted_b = _fit_geometry(robots)
     r_value, r_source = _choose(wheel_radius, _custom_float(custom, "robot.wheel_radius"),
                                 fitted_r, DEFAULT_WHEEL_RADIUS)

@@ -46,7 +46,6 @@ import os
 import shutil
 import struct
 import sys
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +53,7 @@ from typing import Any
 
 from .analysis import PushFigures
 from .core.metrics import EFFORT_COLUMNS, SMOOTH_AFTER, Metrics, RobotMetrics, format_value
+from .provenance import custom_data, package_version
 from .scenarios import (
     MAIN_SCENARIOS,
     N_ROBOT_SCENARIOS,
@@ -205,16 +205,6 @@ def plan_scenario(name: str, duration: float | None) -> Plan:
     return Plan(name, path.resolve(), settings, overrides)
 
 
-def package_version() -> str:
-    """The version in package.xml ('unknown' if it cannot be read)."""
-    try:
-        root = ET.parse(package_root() / "package.xml").getroot()
-    except (OSError, ET.ParseError):
-        return "unknown"
-    version = root.findtext("version")
-    return version.strip() if version else "unknown"
-
-
 def file_sha256(path: Path) -> str:
     """Hex sha256 of a file's bytes."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
@@ -298,9 +288,10 @@ def normalize_png(path: Path) -> None:
         os.replace(tmp, path)
 
 
-def canonical_bag(src: Path, dst: Path) -> tuple[dict[str, int], str]:
+def canonical_bag(src: Path, dst: Path, custom: Mapping[str, str] | None = None
+                  ) -> tuple[dict[str, int], str]:
     """Copy the bag ``src`` to ``dst`` in a canonical order; return (messages per topic,
-    content sha256).
+    content sha256). ``custom``: the copy's metadata custom_data.
 
     The recorder registers topics in the order it discovers them and writes each step's
     messages in the order they arrive, both of which vary from run to run; the copy registers
@@ -322,7 +313,7 @@ def canonical_bag(src: Path, dst: Path) -> tuple[dict[str, int], str]:
     digest = hashlib.sha256()
     counts: dict[str, int] = {}
     profiles = offered_qos_profiles(src)
-    with open_bag(src) as bag, BagWriter(dst) as out:
+    with open_bag(src) as bag, BagWriter(dst, custom_data=custom) as out:
         handles = {}
         for topic, msgtype in sorted(bag.topics.items()):
             qos = profiles.get(topic)
@@ -909,7 +900,8 @@ def reproduce(
                     return _fail(plan.name, f"exit {result.code}{why}", int(result.code),
                                  logs, out, options.out)
                 _say(show, f"{label}: bag in canonical order")
-                counts, digest = canonical_bag(recorded, bag)
+                counts, digest = canonical_bag(
+                    recorded, bag, custom_data(plan.settings, command_line(options)))
                 _rmtree(recorded)
                 failure = missing_messages(counts, plan.settings)
                 if not failure:

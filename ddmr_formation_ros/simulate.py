@@ -7,11 +7,12 @@ log time = sim time.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from . import protocol, wire
+from . import protocol, provenance, wire
 from .bag.writer import BagWriter, qos_yaml
 from .progress import Progress
 from .settings import Settings
@@ -22,11 +23,15 @@ def simulate(
     out: str | Path,
     show_progress: bool = True,
     bag_options: Mapping[str, Any] | None = None,
+    command: str | None = None,
 ) -> Path:
     """Run the scenario to its end and write the bag at ``out`` (a new directory).
 
     ``bag_options`` are :class:`~ddmr_formation_ros.bag.writer.BagWriter` keywords
     (``max_bag_size`` bytes, ``max_bag_duration`` s, ``chunk_size`` bytes, ``compression``).
+    ``command``: what started the run, recorded in the bag's custom_data with the scenario,
+    the resolved parameters, the seed and the version (:mod:`~ddmr_formation_ros.provenance`;
+    default: this process's command line).
     On KeyboardInterrupt the bag written so far is closed (readable) and the interrupt re-raised.
     Returns the bag directory as written (absolute, its parent resolved: see
     :func:`~ddmr_formation_ros.bag.writer.bag_directory`).
@@ -40,7 +45,10 @@ def simulate(
     progress = Progress(
         f"simulate {settings.scenario.name}", settings.scenario.duration, enabled=show_progress
     )
-    with BagWriter(out, **(bag_options or {})) as bag:
+    custom = provenance.custom_data(
+        settings, provenance.command_line(sys.argv[1:], sys.argv[0]) if command is None else command
+    )
+    with BagWriter(out, **(bag_options or {}), custom_data=custom) as bag:
         handles = {
             topic: bag.add_topic(topic, msgtype, qos_yaml(protocol.offered_qos_spec(topic)))
             for topic, msgtype in protocol.all_topics(robots)
@@ -73,3 +81,4 @@ def simulate(
         finally:
             progress.done()
     return bag.path
+

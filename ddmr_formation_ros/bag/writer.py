@@ -775,6 +775,16 @@ def check_target(path: Path) -> bool:
     return False
 
 
+def _check_custom_data(data: Mapping[str, str]) -> dict[str, str]:
+    """``custom_data`` checked: strings to strings, else BagError."""
+    from ..provenance import check_custom_data
+
+    try:
+        return check_custom_data(data)
+    except ValueError as exc:
+        raise BagError(str(exc)) from None
+
+
 class BagWriter:
     """A rosbag2 bag (metadata.yaml + ``<name>_0.mcap`` ...) as Jazzy's ``ros2 bag record``.
 
@@ -798,6 +808,7 @@ class BagWriter:
         max_bag_duration: float = 0.0,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         compression: str = "none",
+        custom_data: Mapping[str, str] | None = None,
     ) -> None:
         """Create the bag directory ``path`` and its first MCAP file.
 
@@ -810,12 +821,17 @@ class BagWriter:
                 0 = no split.
             chunk_size: bytes of uncompressed content at which a chunk is closed and written.
             compression: ``none`` or ``zstd`` (per-chunk MCAP compression).
+            custom_data: metadata ``custom_data`` (strings to strings), written into
+                metadata.yaml and every file's embedded metadata
+                (:mod:`ddmr_formation_ros.provenance`).
 
         Raises:
-            BagError: an option is out of range, ``path`` exists and is not an empty directory
+            BagError: an option is out of range, ``custom_data`` is not strings to strings,
+                ``path`` exists and is not an empty directory
                 (nothing is created), or it cannot be created.
         """
         check_options(max_bag_size, max_bag_duration, chunk_size, compression)
+        custom = _check_custom_data(custom_data or {})
         self.path = bag_directory(path)
         exists = check_target(self.path)
         self._writer = _JazzyWriter(
@@ -826,6 +842,7 @@ class BagWriter:
             compression,
             exists,
         )
+        self._writer.custom_data.update(custom)
         try:
             self._writer.open()
         except (WriterError, OSError) as err:

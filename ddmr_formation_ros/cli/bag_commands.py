@@ -16,11 +16,21 @@ __all__ = ["cmd_export", "cmd_info", "register"]
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    """Print the bag's files, size, storage, distribution, times, counts and topics."""
+    """Print the bag's files, size, storage, distribution, times, counts and topics, then
+    its custom_data (:mod:`ddmr_formation_ros.provenance`)."""
     from ..bag.info import bag_info, format_info
+    from ..provenance import format_custom_data, read_custom_data
 
     info = bag_info(Path(args.bag))
-    print(json.dumps(info.to_json(), indent=2) if args.json else format_info(info))
+    custom = read_custom_data(Path(args.bag))
+    if args.json:
+        extra = {"custom_data": custom} if custom else {}
+        print(json.dumps({**info.to_json(), **extra}, indent=2))
+        return 0
+    print(format_info(info))
+    if custom:  # what wrote the bag: scenario, seed, version, command, parameters
+        print()
+        print(format_custom_data(custom))
     return 0
 
 

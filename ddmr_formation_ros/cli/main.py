@@ -87,7 +87,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     settings = _settings(args)
     out = Path(args.out)
     written = simulate(settings, out, show_progress=not args.quiet,
-                       bag_options=_bag_options(args))
+                       bag_options=_bag_options(args), command=args.command_line)
     print(f"bag: {out}")
     print(format_table(metrics_from_bag(written)))
     return 0
@@ -130,6 +130,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
         check_target(bag)
     # The recorder's own parameters (bag.*) go to bag_recorder_node only (launcher.graph).
     recorder = {f"bag.{name}": value for name, value in _bag_options(args).items()}
+    if bag is not None:
+        from ..provenance import custom_data
+
+        recorder["bag.custom_data"] = custom_data(settings, args.command_line)
     result = launch(settings, params_file.resolve(), {**overrides, **recorder}, bag,
                     only,
                     show_progress=not args.quiet, composed=args.composed, view=view)
@@ -279,6 +283,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     _prepare_environment()
     parser = build_parser()
     args = parser.parse_args(argv)
+    from ..provenance import command_line
+
+    args.command_line = command_line(argv)  # recorded in the bags it writes
     from ..bag.errors import BagError
     from ..core.errors import ParameterError
 

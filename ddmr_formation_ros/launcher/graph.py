@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,8 +23,10 @@ NODE_MODULES = {
 HELPERS = ("bag_recorder_node", "view_node")
 """Nodes that serve the graph and end only when stopped: the recorder and the live view."""
 
-RECORDER_PARAMS = ("bag.max_bag_size", "bag.max_bag_duration", "bag.chunk_size", "bag.compression")
-"""Recorder options that ``launch`` passes to bag_recorder_node (``bag.path`` is its own)."""
+RECORDER_PARAMS = ("bag.max_bag_size", "bag.max_bag_duration", "bag.chunk_size", "bag.compression",
+                   "bag.custom_data")
+"""Recorder options that ``launch`` passes to bag_recorder_node (``bag.path`` is its own;
+``bag.custom_data``, a map of strings, goes as one string parameter: :func:`param_text`)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +63,8 @@ def param_text(value: Any) -> str:
         return "[" + ", ".join(param_text(v) for v in value) + "]"
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, Mapping):  # a string parameter holding the map as JSON
+        return json.dumps(json.dumps(dict(value), sort_keys=True))
     return str(value)
 
 

@@ -22,6 +22,7 @@ discovery, so keeping them would make two identical lockstep runs differ.
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import re
 import struct
@@ -42,6 +43,7 @@ from rclpy.signals import SignalHandlerOptions
 from .. import protocol as proto
 from ..bag.errors import BagError
 from ..bag.writer import DEFAULT_CHUNK_SIZE, BagWriter, check_options, qos_yaml
+from ..provenance import check_custom_data
 from ..ros_env import apply_ros_defaults
 from .base import StopRequest
 
@@ -121,6 +123,7 @@ class BagRecorderNode(Node):
         compression = self._param(
             "bag.compression", "none", "MCAP chunk compression: none or zstd"
         )
+        custom = self._custom_data()
         if not path:
             raise BagError("parameter 'bag.path' is required (the bag directory to create)")
         try:
@@ -134,7 +137,8 @@ class BagRecorderNode(Node):
         check_options(max_size, max_duration, chunk_size, compression,
                       label=lambda name: f"parameter 'bag.{name}'")
         self.bag = BagWriter(path, max_bag_size=max_size, max_bag_duration=max_duration,
-                             chunk_size=chunk_size, compression=compression)
+                             chunk_size=chunk_size, compression=compression,
+                             custom_data=custom)
         self.subs: dict[str, object] = {}
         self._takers: list[tuple[Callable, type, _Recorded]] = []
         self.clock_ns = 0
@@ -149,6 +153,25 @@ class BagRecorderNode(Node):
         if not isinstance(value, str):
             raise BagError(f"parameter '{name}': must be a string, got {value!r}")
         return value
+
+    def _custom_data(self) -> dict[str, str]:
+        """``bag.custom_data``: the bag's metadata custom_data, a JSON object of strings
+        (:mod:`ddmr_formation_ros.provenance`; ``launch`` sets it); empty: none."""
+        name = "bag.custom_data"
+        text = self._param(name, "", "The bag's metadata custom_data: a JSON object of "
+                           "strings (scenario, parameters, seed, version, command)")
+        if not text:
+            return {}
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise BagError(f"parameter '{name}': not JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise BagError(f"parameter '{name}': must be a JSON object of strings")
+        try:
+            return check_custom_data(data, f"parameter '{name}'")
+        except ValueError as exc:
+            raise BagError(str(exc)) from None
 
     def _number(self, name: str, default: int | float, description: str) -> Any:
         """Declare a numeric parameter; 3 is accepted for 3.0 and 1e6 for 1000000.

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from ddmr_formation_ros.provenance import read_custom_data
 from ddmr_formation_ros.reproduce import MARKER, ReproduceError, check_out, normalize_png
 
 CLI = str(Path(sys.executable).with_name("ddmr-formation"))
@@ -117,6 +118,22 @@ def test_report_has_every_row_and_no_run_specific_text(two_runs: tuple[Path, Pat
     assert "`noise.seed` = 1" in report
     for leak in (str(first), str(first.parent), os.uname().nodename, "real time", "KiB"):
         assert leak not in report, leak
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
+def test_bags_describe_themselves_without_run_specific_paths(two_runs: tuple[Path, Path]
+                                                             ) -> None:
+    first, _ = two_runs
+    for s in SCENARIOS:
+        custom = read_custom_data(first / "bags" / s)
+        assert custom["scenario.name"] == s
+        assert custom["noise.seed"] == "1"
+        assert custom["command"] == ("ddmr-formation reproduce --out <out> --duration 1.0 "
+                                     f"--composed --scenarios {','.join(SCENARIOS)}")
+        assert "duration: 1.0" in custom["parameters"]
+        for value in custom.values():
+            assert str(first) not in value and str(first.parent) not in value
 
 
 @pytest.mark.slow
