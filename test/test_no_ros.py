@@ -63,3 +63,18 @@ def test_offline_commands_without_ros(no_ros_env: dict[str, str], tmp_path: Path
         assert "blocked" not in proc.stderr, (args, proc.stderr)
     assert (plots / "paths.png").is_file()
     assert any(csv.iterdir())
+
+
+def test_python_api_without_ros(no_ros_env: dict[str, str], tmp_path: Path) -> None:
+    code = (
+        "import ddmr_formation_ros as d\n"
+        f"r = d.simulate('circle', duration=1, bag={str(tmp_path / 'bag')!r})\n"
+        "m = r.metrics()\n"
+        f"r.plot({str(tmp_path / 'fig')!r})\n"
+        f"assert d.load({str(tmp_path / 'bag')!r}).metrics() == m\n"
+        "import sys; assert 'rclpy' not in sys.modules\n"
+        "print(sorted(m['robots']))\n"
+    )
+    proc = _run(no_ros_env, "-c", code)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "['robot1', 'robot2', 'robot3']"
