@@ -9,9 +9,10 @@ exactly these, with the descriptions, and hand the values back to :func:`setting
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -510,7 +511,7 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
     """
     for name in values:
         if name not in SPECS:
-            raise ParameterError(name, "unknown parameter")
+            raise ParameterError(name, "unknown parameter" + did_you_mean(name, SPECS))
     v = {p.name: _check_minimum(p, check_type(p, values.get(p.name, p.default)))
          for p in PARAMETERS}
 
@@ -813,6 +814,13 @@ def config_dir() -> Path:
     return candidates[0]
 
 
+def did_you_mean(word: str, known: Iterable[str]) -> str:
+    """``' (did you mean X?)'`` for the closest of ``known`` to a misspelt ``word``
+    (difflib), or '' when none is close."""
+    close = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
 def scenario_names() -> list[str]:
     """The scenarios shipped in config/ (file stems)."""
     return sorted(p.stem for p in config_dir().glob("*.yaml"))
@@ -823,7 +831,8 @@ def scenario_file(name: str) -> Path:
     path = config_dir() / f"{name}.yaml"
     if not name or "/" in name or not path.is_file():
         raise ParameterError(
-            "--scenario", f"unknown scenario {name!r}; known: {', '.join(scenario_names())}"
+            "--scenario", f"unknown scenario {name!r}{did_you_mean(name, scenario_names())}; "
+            f"known: {', '.join(scenario_names())}"
         )
     return path
 

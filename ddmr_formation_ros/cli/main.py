@@ -21,8 +21,24 @@ EXIT_INTERRUPTED = 130
 # Further subcommands, one module each under cli/, each with ``register(subparsers)`` that adds
 # its parser and sets ``func`` (a function of the parsed args returning the exit status).
 _COMMAND_MODULES: tuple[str, ...] = (
-    "plot", "play", "reindex", "bag_commands", "reproduce", "view", "tune",
+    "plot", "play", "reindex", "bag_commands", "reproduce", "view", "tune", "catalog",
 )
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: print the package version and exit (read only when asked for)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="print the package version and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        from ..provenance import package_version
+
+        print(f"{parser.prog} {package_version()}")
+        parser.exit()
 
 
 def _prepare_environment() -> None:
@@ -217,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ddmr-formation",
         description="Formation control of differential-drive robots as a ROS 2 graph.",
     )
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("simulate", help="run a scenario without ROS transport, write a bag")
