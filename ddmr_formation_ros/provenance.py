@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import shlex
 import sys
-import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from functools import cache
 from pathlib import Path
@@ -45,6 +44,8 @@ CLI_NAME = "ddmr-formation"
 @cache
 def package_version() -> str:
     """The version in package.xml ('unknown' if it cannot be read)."""
+    import xml.etree.ElementTree as ET
+
     from .settings import config_dir
 
     try:
