@@ -22,7 +22,24 @@ EXIT_INTERRUPTED = 130
 # its parser and sets ``func`` (a function of the parsed args returning the exit status).
 _COMMAND_MODULES: tuple[str, ...] = (
     "plot", "play", "reindex", "bag_commands", "reproduce", "view", "tune", "sweep",
+    "catalog",
 )
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: print the package version and exit (read only when asked for)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="print the package version and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        from ..provenance import package_version
+
+        print(f"{parser.prog} {package_version()}")
+        parser.exit()
 
 
 def _prepare_environment() -> None:
@@ -87,7 +104,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     settings = _settings(args)
     out = Path(args.out)
     written = simulate(settings, out, show_progress=not args.quiet,
-                       bag_options=_bag_options(args))
+                       bag_options=_bag_options(args), command=args.command_line)
     print(f"bag: {out}")
     print(format_table(metrics_from_bag(written)))
     return 0
@@ -130,6 +147,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
         check_target(bag)
     # The recorder's own parameters (bag.*) go to bag_recorder_node only (launcher.graph).
     recorder = {f"bag.{name}": value for name, value in _bag_options(args).items()}
+    if bag is not None:
+        from ..provenance import custom_data
+
+        recorder["bag.custom_data"] = custom_data(settings, args.command_line)
     result = launch(settings, params_file.resolve(), {**overrides, **recorder}, bag,
                     only,
                     show_progress=not args.quiet, composed=args.composed, view=view)
@@ -213,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ddmr-formation",
         description="Formation control of differential-drive robots as a ROS 2 graph.",
     )
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("simulate", help="run a scenario without ROS transport, write a bag")
@@ -279,6 +301,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     _prepare_environment()
     parser = build_parser()
     args = parser.parse_args(argv)
+    from ..provenance import command_line
+
+    args.command_line = command_line(argv)  # recorded in the bags it writes
     from ..bag.errors import BagError
     from ..core.errors import ParameterError
 
