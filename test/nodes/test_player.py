@@ -228,6 +228,7 @@ def test_plan_selects_remaps_and_reads_qos(source):
             ("/robot2/ground_truth", "/robot2/ground_truth"),
             ("/robot2/joint_states", "/robot2/joint_states"),
             ("/robot2/reference", "/ref2"),
+            ("/robot2/tracking_error", "/robot2/tracking_error"),
         ]
         recorded = QosSpec("reliable", "volatile", "keep_last", protocol.LOCKSTEP_QOS.depth)
         assert all(t.qos == recorded for t in plan.topics)
