@@ -5,8 +5,8 @@ has a header row, then one row per message in log-time order: ``time_s`` (the lo
 written exactly from the integer nanoseconds), then every field of the message flattened with
 dotted names (``header.stamp.sec``, ``pose.pose.position.x``); arrays and sequences give one
 column per element (``pose.covariance.0`` ... ``pose.covariance.35``, ``name.0``, ``name.1``).
-Messages are deserialized by rosbags with the type definitions stored in the bag, so any topic
-of any type exports. A sequence longer in a later message adds columns at the end; earlier
+Messages are decoded with the type definitions stored in the bag (mcap_ros2), so any topic
+of any type exports; a topic that cannot be decoded is skipped and named. A sequence longer in a later message adds columns at the end; earlier
 rows leave them empty. Booleans are written as 1 and 0, floats with the shortest text that
 reads back as the same double.
 
@@ -67,8 +67,17 @@ def flatten(msg: Any, prefix: str = "") -> list[tuple[str, Any]]:
     return out
 
 
+def _fields(value: Any) -> Iterable[str] | None:
+    """The field names of a decoded message (rosbags dataclass or mcap_ros2 object), or None."""
+    kind = type(value)
+    fields = getattr(kind, "__dataclass_fields__", None)
+    if fields is None and hasattr(kind, "_full_text"):  # mcap_ros2's message classes
+        fields = kind.__slots__
+    return fields
+
+
 def _flatten_into(value: Any, name: str, out: list[tuple[str, Any]]) -> None:
-    fields = getattr(type(value), "__dataclass_fields__", None)
+    fields = _fields(value)
     if fields is not None:
         for field in fields:
             if not field.startswith("__"):
@@ -78,7 +87,7 @@ def _flatten_into(value: Any, name: str, out: list[tuple[str, Any]]) -> None:
         if value.dtype == np.bool_:
             items = [int(v) for v in items]
         out.extend((f"{name}.{i}", v) for i, v in enumerate(items))
-    elif isinstance(value, list | tuple):
+    elif isinstance(value, list | tuple | bytes | bytearray):
         for i, item in enumerate(value):
             _flatten_into(item, f"{name}.{i}", out)
     elif isinstance(value, bool | np.bool_):

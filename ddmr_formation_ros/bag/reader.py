@@ -1,7 +1,7 @@
-"""Read rosbag2 MCAP bags (a bag directory or a single ``.mcap`` file) with rosbags.
+"""Read rosbag2 MCAP bags (a bag directory or a single ``.mcap`` file) with the mcap library.
 
 :func:`open_bag` validates the path and says in one line (:class:`BagError`) why it is not a
-readable bag; :func:`iter_messages` yields deserialized messages; :func:`read_run` gathers
+readable bag; :func:`iter_messages` yields decoded messages; :func:`read_run` gathers
 what the metrics and plots need as numpy arrays. Works on any bag of the contract, whether
 the graph (bag_recorder_node) or ``simulate`` wrote it.
 """
@@ -9,28 +9,35 @@ the graph (bag_recorder_node) or ``simulate`` wrote it.
 from __future__ import annotations
 
 import bisect
+import heapq
 import math
 import os
 import re
-from collections.abc import Iterable, Iterator
-from contextlib import suppress
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from ddmr_formation_ros import wire
 from ddmr_formation_ros.bag.errors import BagError
+from ddmr_formation_ros.bag.source import (
+    REINDEX_HINT,
+    ChannelInfo,
+    FileScan,
+    bag_files,
+    decoder_for,
+    file_messages,
+    first_line,
+    is_service_event,
+    scan_file,
+)
 from ddmr_formation_ros.core.types import SlotReference
 
 if TYPE_CHECKING:  # rosbags is imported where it is used: read_run and info do without it
-    from rosbags.highlevel import AnyReader
-    from rosbags.interfaces import Connection
-    from rosbags.rosbag2.storage_mcap import McapReader
     from rosbags.typesys.store import Typestore
 
 __all__ = [
@@ -38,10 +45,7 @@ __all__ = [
     "parameter_changes", "read_metadata", "read_run",
 ]
 
-SUPPORTED_VERSIONS = range(5, 10)
-"""rosbag2 metadata versions read here (MCAP exists since version 5; Jazzy writes 9)."""
-
-_REINDEX_HINT = "`ddmr-formation reindex` may recover it"
+_REINDEX_HINT = REINDEX_HINT
 
 
 # ---------------------------------------------------------------------------------- opening
@@ -50,68 +54,14 @@ _REINDEX_HINT = "`ddmr-formation reindex` may recover it"
 def read_metadata(path: Path) -> dict[str, Any]:
     """Check metadata.yaml of bag directory ``path`` and return its ``rosbag2_bagfile_information``.
 
-    Checks what rosbags would trip over, so that the user gets one line naming the fault.
-
     Raises:
         BagError: missing or unreadable metadata, unsupported version, storage other than
             MCAP, or a missing or empty data file.
     """
-    meta_path = path / "metadata.yaml"
-    if not meta_path.is_file():
-        mcaps = sorted(p.name for p in path.glob("*.mcap"))
-        hint = f"; it holds {', '.join(mcaps)}: {_REINDEX_HINT}" if mcaps else ""
-        raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml){hint}")
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml: 10x faster
-    try:
-        document = yaml.load(meta_path.read_text(encoding="utf-8"), Loader=loader)
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        first = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise BagError(f"{meta_path}: unreadable metadata ({first})") from None
-    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
-    if not isinstance(info, dict):
-        raise BagError(f"{meta_path}: not rosbag2 metadata (no rosbag2_bagfile_information)")
-    version = info.get("version")
-    if not isinstance(version, int) or version not in SUPPORTED_VERSIONS:
-        raise BagError(
-            f"{meta_path}: unsupported rosbag2 metadata version {version!r} "
-            f"(supported {SUPPORTED_VERSIONS.start}..{SUPPORTED_VERSIONS.stop - 1})"
-        )
-    storage = info.get("storage_identifier")
-    if storage != "mcap":
-        raise BagError(f"{meta_path}: storage {storage!r} is not mcap")
-    files = info.get("relative_file_paths") or []
-    if not files:
-        raise BagError(f"{meta_path}: lists no data file")
-    for name in files:
-        data = path / Path(str(name)).name
-        if not data.is_file():
-            raise BagError(f"{path}: data file {data.name} listed in metadata.yaml is missing")
-        if data.stat().st_size == 0:
-            raise BagError(f"{data}: MCAP file is empty")
+    _, info = bag_files(path)
+    if info is None:
+        raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml)")
     return info
-
-
-_check_metadata = read_metadata  # the name used before read_metadata returned the metadata
-
-
-def _typestore_from(connections: Iterable[Connection]) -> Typestore:
-    """Build a type store from the definitions stored in the bag (Jazzy's where none)."""
-    from rosbags.interfaces import MessageDefinitionFormat
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    types: dict[str, Any] = {}
-    missing = False
-    for connection in connections:
-        definition = connection.msgdef
-        if definition.format == MessageDefinitionFormat.MSG and definition.data:
-            types.update(get_types_from_msg(definition.data, connection.msgtype))
-        else:
-            missing = True
-    store = get_typestore(Stores.EMPTY)
-    if missing:
-        types = {**get_typestore(Stores.ROS2_JAZZY).fielddefs, **types}
-    store.register(types)
-    return store
 
 
 def _tolerant_deserializer(store: Typestore) -> Any:
@@ -138,64 +88,68 @@ def _tolerant_deserializer(store: Typestore) -> Any:
     return deserialize
 
 
+def _claimed_counts(info: dict[str, Any] | None) -> dict[str, int]:
+    """Topic -> message count as metadata.yaml lists them ({} without metadata)."""
+    out: dict[str, int] = {}
+    for entry in (info or {}).get("topics_with_message_count") or []:
+        topic = entry.get("topic_metadata") or {} if isinstance(entry, dict) else {}
+        name, count = topic.get("name"), entry.get("message_count")
+        if isinstance(name, str) and isinstance(count, int):
+            out[name] = out.get(name, 0) + count
+    return out
+
+
 class Bag:
     """An open bag: a rosbag2 directory or a single MCAP file. Use :func:`open_bag`.
 
+    Read with the mcap library, as rosbag2 reads it: metadata versions 1 to 9, or none (the
+    directory's files are scanned), files with or without summary, statistics, indexes.
+
     Attributes:
         path: the bag directory or ``.mcap`` file.
-        topics: topic -> message type, sorted by topic.
-        message_counts: topic -> number of messages.
+        files: what each data file holds (:class:`~.source.FileScan`).
+        metadata: metadata.yaml's bag information, or None.
+        topics: topic -> message type of the topics (service events apart), sorted by topic.
+        services: service event topic -> event type, sorted by topic.
+        message_counts: topic (services too) -> number of messages in the files.
+        claimed_counts: topic -> number of messages metadata.yaml says it holds ({} without).
         message_count: number of messages in the bag.
         start_ns, end_ns: log times (int ns) of the first and last message; None when empty.
     """
 
     def __init__(self, path: Path) -> None:
         """Open ``path``; see :func:`open_bag`."""
-        from rosbags.highlevel import AnyReader, AnyReaderError
-        from rosbags.rosbag2 import ReaderError
-        from rosbags.rosbag2.storage_mcap import McapReader
-        from rosbags.typesys import Stores, TypesysError, get_typestore
-
         self.path = path
-        self._reader: AnyReader | None = None
-        self._storage: McapReader | None = None
-        try:
-            if path.is_dir():
-                _check_metadata(path)
-                self._reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-                self._reader.open()
-                self._connections = list(self._reader.connections)
-                self._typestore = self._reader.typestore
-            else:
-                self._storage = McapReader(path)
-                self._storage.open()
-                self._connections = list(self._storage.connections)
-                self._typestore = _typestore_from(self._connections)
-        except BagError:
-            raise
-        except (AnyReaderError, ReaderError, TypesysError, OSError, ValueError) as err:
-            self.close()
-            first = (str(err).splitlines() or [type(err).__name__])[0]
-            raise BagError(
-                f"{path}: MCAP data truncated or damaged ({first}); {_REINDEX_HINT}"
-            ) from None
+        paths, self.metadata = bag_files(path)
+        self.files: list[FileScan] = [scan_file(p) for p in paths]
+        self.claimed_counts: dict[str, int] = _claimed_counts(self.metadata)
         counts: dict[str, int] = {}
         types: dict[str, str] = {}
-        for connection in self._connections:
-            types.setdefault(connection.topic, connection.msgtype)
-            counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
-        self.topics: dict[str, str] = dict(sorted(types.items()))
-        self.message_counts: dict[str, int] = {t: counts[t] for t in self.topics}
+        for scan in self.files:
+            for channel in scan.channels.values():
+                types.setdefault(channel.topic, channel.msgtype)
+                counts[channel.topic] = counts.get(channel.topic, 0) + channel.count
+        everything = dict(sorted(types.items()))
+        self.topics: dict[str, str] = {
+            t: m for t, m in everything.items() if not is_service_event(t, m)}
+        self.services: dict[str, str] = {
+            t: m for t, m in everything.items() if is_service_event(t, m)}
+        self.message_counts: dict[str, int] = {t: counts[t] for t in everything}
         self.message_count: int = sum(counts.values())
-        self.start_ns: int | None = None
-        self.end_ns: int | None = None
-        if self.message_count:
-            if self._reader is not None:
-                self.start_ns, self.end_ns = self._reader.start_time, self._reader.end_time - 1
-            else:
-                assert self._storage is not None
-                meta = self._storage.metadata
-                self.start_ns, self.end_ns = meta.start_time, meta.end_time - 1
+        starts = [s.start_ns for s in self.files if s.start_ns is not None]
+        ends = [s.end_ns for s in self.files if s.end_ns is not None]
+        self.start_ns: int | None = min(starts) if starts else None
+        self.end_ns: int | None = max(ends) if ends else None
+
+    def shortfall(self, found: dict[str, int]) -> list[str]:
+        """Topics of which fewer messages than the bag says were ``found``, as
+        ``topic (n of m)``; the bag says what metadata.yaml lists, or else its files."""
+        out = []
+        for topic, n in found.items():
+            expected = max(self.claimed_counts.get(topic, 0), self.message_counts.get(topic, 0))
+            if n < expected:
+                out.append(f"{topic} ({n} of {expected})")
+        return out
 
     def raw_messages(
         self, topics: Iterable[str] | None = None
@@ -203,66 +157,74 @@ class Bag:
         """Yield (topic, msgtype, log_time_ns, serialized CDR bytes) in log-time order.
 
         Args:
-            topics: only these topics (None: all). Unknown topics are ignored.
+            topics: only these topics (None: all, service events too). Unknown topics are
+                ignored.
 
         Raises:
             BagError: a record cannot be read.
         """
-        from rosbags.highlevel import AnyReaderError
-        from rosbags.rosbag2 import ReaderError
-        from rosbags.typesys import TypesysError
+        yield from (
+            (channel.topic, channel.msgtype, log_time, data)
+            for channel, log_time, data in self._channel_messages(topics)
+        )
 
+    def _channel_messages(self, topics: Iterable[str] | None
+                          ) -> Iterator[tuple[ChannelInfo, int, bytes]]:
+        """(channel, log time, data) of every wanted message of every file, in log-time order."""
         wanted = None if topics is None else set(topics)
-        connections = [c for c in self._connections if wanted is None or c.topic in wanted]
-        if not connections:
-            return
-        try:
-            if self._reader is not None:
-                source = self._reader.messages(connections=connections)
-            else:
-                assert self._storage is not None
-                source = self._storage.messages(connections)
-            for connection, log_time, raw in source:
-                yield connection.topic, connection.msgtype, log_time, raw
-        except (AnyReaderError, ReaderError, OSError, ValueError, TypesysError) as err:
-            first = (str(err).splitlines() or [type(err).__name__])[0]
-            raise BagError(
-                f"{self.path}: cannot read messages ({first}); {_REINDEX_HINT}"
-            ) from None
+        sources = []
+        for scan in self.files:
+            ids = {cid for cid, c in scan.channels.items() if wanted is None or c.topic in wanted}
+            sources.append(
+                ((log_time, scan.channels[cid], data)
+                 for cid, log_time, data in file_messages(scan, ids))
+            )
+        for log_time, channel, data in heapq.merge(*sources, key=lambda m: m[0]):
+            yield channel, log_time, data
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
-        """Yield (topic, msgtype, log_time_ns, deserialized message) in log-time order.
+    def messages(self, topics: Iterable[str] | None = None,
+                 skipped: Callable[[str, str], None] | None = None
+                 ) -> Iterator[tuple[str, str, int, Any]]:
+        """Yield (topic, msgtype, log_time_ns, decoded message) in log-time order.
+
+        Messages are decoded with the schema their file carries; their fields are named as in
+        the ROS messages.
 
         Args:
             topics: only these topics (None: all). Unknown topics are ignored.
+            skipped: called once with (topic, reason) for a topic that cannot be decoded, whose
+                messages are then left out; None: such a topic raises BagError.
 
         Raises:
-            BagError: a record cannot be read or deserialized.
+            BagError: a record cannot be read, or (without ``skipped``) decoded.
         """
-        from rosbags.serde import SerdeError
-        from rosbags.typesys import TypesysError
-
-        deserialize = _tolerant_deserializer(self._typestore)
-        for topic, msgtype, log_time, raw in self.raw_messages(topics):
+        decoders: dict[tuple[Path, int], Callable[[bytes], Any] | None] = {}
+        owner = {id(c): s.path for s in self.files for c in s.channels.values()}
+        for channel, log_time, data in self._channel_messages(topics):
+            key = (owner[id(channel)], channel.id)
+            if key not in decoders:
+                try:
+                    decoders[key] = decoder_for(channel)
+                except ValueError as err:
+                    if skipped is None:
+                        raise BagError(f"{self.path}: cannot decode {channel.topic} "
+                                       f"({channel.msgtype}): {err}") from None
+                    skipped(channel.topic, str(err))
+                    decoders[key] = None
+            decode = decoders[key]
+            if decode is None:
+                continue
             try:
-                msg = deserialize(raw, msgtype)
-            except (SerdeError, ValueError, TypesysError) as err:
-                first = (str(err).splitlines() or [type(err).__name__])[0]
+                msg = decode(data)
+            except Exception as err:  # the decoders raise many types for bad bytes
                 raise BagError(
-                    f"{self.path}: cannot decode a {msgtype} on {topic} ({first})"
+                    f"{self.path}: cannot decode a {channel.msgtype} on {channel.topic} "
+                    f"({first_line(err)})"
                 ) from None
-            yield topic, msgtype, log_time, msg
+            yield channel.topic, channel.msgtype, log_time, msg
 
     def close(self) -> None:
-        """Close the files; later calls do nothing."""
-        reader, self._reader = self._reader, None
-        storage, self._storage = self._storage, None
-        if reader is not None:
-            with suppress(Exception):
-                reader.close()
-        if storage is not None:
-            with suppress(Exception):
-                storage.close()
+        """Nothing to release (files are opened per read); kept for the context manager."""
 
     def __enter__(self) -> Bag:
         """Return the open bag."""
@@ -283,42 +245,27 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
 
     Raises:
         BagError: one line saying why ``path`` is not a readable bag: missing, not a bag
-            directory, missing metadata, unsupported version, not MCAP, empty or truncated file.
+            directory, unsupported metadata, not MCAP, another profile, empty or truncated.
     """
-    bag_path = Path(path)
-    check_path(bag_path)
-    return Bag(bag_path)
+    return Bag(Path(path))
 
 
 def check_path(bag_path: Path) -> None:
-    """The checks of :func:`open_bag` that need no MCAP reading (a directory's metadata is
-    checked when it is opened, see :func:`read_metadata`).
+    """The checks of :func:`open_bag` that need no MCAP reading.
 
     Raises:
-        BagError: missing, neither a directory nor a ``.mcap`` file, or an empty file.
+        BagError: see :func:`~.source.bag_files`.
     """
-    if not bag_path.exists():
-        raise BagError(f"{bag_path}: no such bag (file or directory)")
-    if bag_path.is_file():
-        if bag_path.suffix != ".mcap":
-            raise BagError(f"{bag_path}: not a bag (expected a rosbag2 directory or .mcap file)")
-        if bag_path.stat().st_size == 0:
-            raise BagError(f"{bag_path}: MCAP file is empty")
-    elif not bag_path.is_dir():
-        raise BagError(f"{bag_path}: not a bag (expected a rosbag2 directory or .mcap file)")
+    bag_files(bag_path)
 
 
 def data_files(bag_path: Path) -> list[Path]:
     """The MCAP files of a bag: a directory's files in metadata.yaml's order, or the file.
 
     Raises:
-        BagError: see :func:`check_path` and :func:`read_metadata`.
+        BagError: see :func:`~.source.bag_files`.
     """
-    check_path(bag_path)
-    if bag_path.is_file():
-        return [bag_path]
-    info = read_metadata(bag_path)
-    return [bag_path / Path(str(name)).name for name in info["relative_file_paths"]]
+    return bag_files(bag_path)[0]
 
 
 def iter_messages(
@@ -326,7 +273,7 @@ def iter_messages(
 ) -> Iterator[tuple[str, str, int, Any]]:
     """Yield (topic, msgtype, log_time_ns, message) of the bag at ``path`` in log-time order.
 
-    Messages are rosbags' deserialized dataclasses; their fields are named as in the ROS
+    Messages are decoded with the bag's schemas; their fields are named as in the ROS
     messages, so :mod:`ddmr_formation_ros.conversions` readers accept them.
 
     Raises:

@@ -192,18 +192,19 @@ def test_open_bag_reports_truncated_and_garbage_metadata(tmp_path: Path) -> None
     write_run(tmp_path / "run")
     data = tmp_path / "run" / "run_0.mcap"
     data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
-    with pytest.raises(BagError, match="truncated or damaged") as err:
+    with pytest.raises(BagError, match="truncated") as err:
         open_bag(tmp_path / "run")
     assert "reindex" in one_line(err)
-    with pytest.raises(BagError, match="truncated or damaged"):
+    with pytest.raises(BagError, match="truncated"):
         open_bag(data)
     (tmp_path / "run" / "metadata.yaml").write_text("{: [")
     with pytest.raises(BagError, match="unreadable metadata"):
         open_bag(tmp_path / "run")
     data.write_bytes(b"")
     (tmp_path / "run" / "metadata.yaml").unlink()
-    with pytest.raises(BagError, match="reindex"):
+    with pytest.raises(BagError, match="empty") as err:  # nothing reindex could recover
         open_bag(tmp_path / "run")
+    assert "reindex" not in one_line(err)
 
 
 def test_read_run_on_a_bag_without_robots(tmp_path: Path) -> None:
