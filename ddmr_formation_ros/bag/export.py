@@ -6,8 +6,9 @@ written exactly from the integer nanoseconds), then every field of the message f
 dotted names (``header.stamp.sec``, ``pose.pose.position.x``); arrays and sequences give one
 column per element (``pose.covariance.0`` ... ``pose.covariance.35``, ``name.0``, ``name.1``).
 Messages are decoded with the type definitions stored in the bag (mcap_ros2), so any topic
-of any type exports; a topic that cannot be decoded is skipped and named. A sequence longer in a later message adds columns at the end; earlier
-rows leave them empty. Booleans are written as 1 and 0, floats with the shortest text that
+of any type exports; a topic that cannot be decoded is skipped and named. Service event
+topics export as any topic. A sequence longer in a later message adds columns at the end;
+earlier rows leave them empty. Booleans are written as 1 and 0, floats with the shortest text that
 reads back as the same double.
 
 The files are written into a temporary directory beside the target, which is renamed to the
@@ -21,7 +22,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -37,10 +38,20 @@ _NS = 1_000_000_000
 
 @dataclass(frozen=True)
 class ExportResult:
-    """What :func:`export_csv` wrote: the directory and, per topic, (file name, rows)."""
+    """What :func:`export_csv` wrote.
+
+    Attributes:
+        directory: the directory written.
+        files: per topic, (file name, rows).
+        skipped: topics that cannot be decoded -> why (no file written for them).
+        short: topics of which fewer messages were found than the bag says it holds, as
+            ``topic (found of expected)``; empty when the export is complete.
+    """
 
     directory: Path
     files: dict[str, tuple[str, int]]
+    skipped: dict[str, str] = field(default_factory=dict)
+    short: list[str] = field(default_factory=list)
 
 
 def csv_name(topic: str) -> str:
@@ -79,9 +90,9 @@ def _fields(value: Any) -> Iterable[str] | None:
 def _flatten_into(value: Any, name: str, out: list[tuple[str, Any]]) -> None:
     fields = _fields(value)
     if fields is not None:
-        for field in fields:
-            if not field.startswith("__"):
-                _flatten_into(getattr(value, field), f"{name}.{field}" if name else field, out)
+        for fname in fields:
+            if not fname.startswith("__"):
+                _flatten_into(getattr(value, fname), f"{name}.{fname}" if name else fname, out)
     elif isinstance(value, np.ndarray):
         items = value.tolist()
         if value.dtype == np.bool_:
@@ -143,6 +154,11 @@ class _TopicCsv:
         """Close the body file (after an error)."""
         self._body.close()
 
+    def discard(self) -> None:
+        """Close and remove the body file (a topic left out)."""
+        self._body.close()
+        self.body_path.unlink(missing_ok=True)
+
 
 def _check_target(directory: Path, bag_path: Path) -> None:
     """Refuse a target that exists and is not an empty directory, or lies inside the bag.
@@ -180,12 +196,13 @@ def export_csv(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
     """
     bag_path, target = Path(bag), Path(directory)
     with open_bag(bag_path) as opened:
-        wanted = list(opened.topics) if topics is None else _normalized(topics)
-        missing = [t for t in wanted if t not in opened.topics]
+        present = sorted({**opened.topics, **opened.services})
+        wanted = present if topics is None else _normalized(topics)
+        missing = [t for t in wanted if t not in present]
         if missing:
             raise BagError(
                 f"{bag_path}: no topic {', '.join(missing)} in the bag "
-                f"(it has {', '.join(opened.topics) or 'none'})"
+                f"(it has {', '.join(present) or 'none'})"
             )
         _check_target(target, bag_path)
         try:
@@ -206,8 +223,11 @@ def export_csv(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
                     name = f"{csv_name(topic)[:-4]}_{n}.csv"
                 used.add(name)
                 writers[topic] = _TopicCsv(tmp, name)
-            for topic, _, log_time, msg in opened.messages(wanted):
+            skipped: dict[str, str] = {}
+            for topic, _, log_time, msg in opened.messages(wanted, skipped.__setitem__):
                 writers[topic].write(log_time, msg)
+            for topic in skipped:
+                writers.pop(topic).discard()
             for w in writers.values():
                 w.finish()
             os.replace(tmp, target)  # replaces an empty directory, atomically
@@ -218,4 +238,10 @@ def export_csv(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
             if isinstance(exc, OSError):
                 raise BagError(f"{target}: cannot write ({exc.strerror or exc})") from None
             raise
-    return ExportResult(target, {t: (w.path.name, w.rows) for t, w in writers.items()})
+    rows = {t: w.rows for t, w in writers.items()}
+    short = opened.shortfall(rows)
+    claimed = int((opened.metadata or {}).get("message_count") or 0)
+    if topics is None and not skipped and sum(rows.values()) < claimed:
+        short.append(f"all topics ({sum(rows.values())} of {claimed} in metadata.yaml)")
+    return ExportResult(target, {t: (w.path.name, w.rows) for t, w in writers.items()},
+                        skipped, short)

@@ -1,28 +1,32 @@
 """What a bag holds, as ``ros2 bag info`` shows it, without reading its messages.
 
-A bag directory is described by its metadata.yaml (as rosbag2 does); each data file's MCAP
-summary is opened too, so that a truncated file is reported instead of described. A single
-``.mcap`` file is described by its MCAP summary (statistics, channels, schemas) and its
-``rosbag2`` metadata record (distribution, version) where it has one.
+A bag directory is described by its metadata.yaml (as rosbag2 does, any version 1 to 9); each
+data file is checked too, so that a truncated file is reported instead of described. A single
+``.mcap`` file, or a directory without metadata.yaml, is described by its MCAP summary
+(statistics, channels, schemas; without statistics, by reading its records, as rosbag2 falls
+back to) and its ``rosbag2`` metadata record (distribution, version) where it has one.
+Service event topics are listed apart, as ``ros2 bag info`` lists services.
 """
 
 from __future__ import annotations
 
 import datetime
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from ddmr_formation_ros.bag.errors import BagError
-from ddmr_formation_ros.bag.reader import check_path, read_metadata
+from ddmr_formation_ros.bag.source import (
+    ChannelInfo,
+    FileScan,
+    bag_files,
+    is_service_event,
+    scan_file,
+    service_name,
+)
 
 __all__ = ["BagInfo", "FileInfo", "TopicInfo", "bag_info", "format_info", "format_size"]
 
 _NS = 1_000_000_000
-_REINDEX_HINT = "`ddmr-formation reindex` may recover it"
 
 
 @dataclass(frozen=True)
@@ -55,8 +59,9 @@ class BagInfo:
         version: rosbag2 metadata version (None if unknown).
         start_ns: log time of the first message (int ns since the epoch, or sim time).
         duration_ns: last minus first log time (int ns).
-        message_count: number of messages.
-        topics: every topic, in the order of the metadata.
+        message_count: number of messages (service events too).
+        topics: every topic, in the order of the metadata (service events apart).
+        services: the service event topics, as rosbag2 lists them apart.
     """
 
     path: Path
@@ -68,6 +73,7 @@ class BagInfo:
     duration_ns: int
     message_count: int
     topics: tuple[TopicInfo, ...]
+    services: tuple[TopicInfo, ...] = ()
 
     @property
     def size(self) -> int:
@@ -100,6 +106,11 @@ class BagInfo:
                 {"name": t.name, "type": t.type, "count": t.count,
                  "serialization_format": t.serialization_format}
                 for t in self.topics
+            ],
+            "services": [
+                {"name": name, "type": kind, "event_count": t.count,
+                 "serialization_format": t.serialization_format}
+                for t in self.services for name, kind in [service_name(t.name, t.type)]
             ],
         }
 
@@ -165,64 +176,55 @@ def format_info(info: BagInfo) -> str:
                      f"Serialization Format: {t.serialization_format}")
     if not info.topics:
         lines.append("Topic information: ")
+    lines += _service_lines(info)
     return "\n".join(lines)
+
+
+def _service_lines(info: BagInfo) -> list[str]:
+    """``ros2 bag info``'s services: their number, then one line per service (none: none)."""
+    if not info.services:
+        return []
+    lines = [f"{'Services:':<19}{len(info.services)}"]
+    for i, t in enumerate(info.services):
+        head = "Service information: " if i == 0 else " " * 21
+        name, kind = service_name(t.name, t.type)
+        lines.append(f"{head}Service: {name} | Type: {kind} | Event Count: {t.count} | "
+                     f"Serialization Format: {t.serialization_format}")
+    return lines
 
 
 # ---------------------------------------------------------------------------------- reading
 
 
-def _summary(path: Path) -> Any:
-    """The MCAP summary of ``path`` (None if the file has none).
-
-    Raises:
-        BagError: not an MCAP file, or truncated (no footer).
-    """
-    from mcap.exceptions import McapError
-    from mcap.reader import SeekingReader
-
-    try:
-        with open(path, "rb") as f:
-            return SeekingReader(f).get_summary()
-    except (McapError, struct.error, ValueError, EOFError, OSError, StopIteration) as err:
-        first = (str(err).splitlines() or [type(err).__name__])[0]
-        raise BagError(f"{path}: MCAP data truncated or damaged ({first}); {_REINDEX_HINT}"
-                       ) from None
+def _split(entries: list[TopicInfo]) -> tuple[tuple[TopicInfo, ...], tuple[TopicInfo, ...]]:
+    """(topics, service event topics) of ``entries``, each in the given order."""
+    services = tuple(t for t in entries if is_service_event(t.name, t.type))
+    return tuple(t for t in entries if t not in services), services
 
 
-def _rosbag2_record(path: Path) -> dict[str, Any]:
-    """The ``rosbag2`` metadata record's bag information, {} if there is none."""
-    from mcap.exceptions import McapError
-    from mcap.reader import SeekingReader
-
-    try:
-        with open(path, "rb") as f:
-            for record in SeekingReader(f).iter_metadata():
-                if record.name == "rosbag2":
-                    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-                    doc = yaml.load(record.metadata.get("serialized_metadata", ""), Loader=loader)
-                    if not isinstance(doc, dict):
-                        return {}
-                    # rosbag2 stores the bag information itself, without metadata.yaml's key
-                    info = doc.get("rosbag2_bagfile_information", doc)
-                    return info if isinstance(info, dict) else {}
-    except (McapError, struct.error, ValueError, EOFError, OSError, yaml.YAMLError):
-        return {}
-    return {}
+def _scanned_topics(scans: list[FileScan]) -> list[TopicInfo]:
+    """Topics with their counts over every file, in order of first appearance."""
+    first: dict[str, ChannelInfo] = {}
+    counts: dict[str, int] = {}
+    for scan in scans:
+        for channel in scan.channels.values():
+            first.setdefault(channel.topic, channel)
+            counts[channel.topic] = counts.get(channel.topic, 0) + channel.count
+    return [TopicInfo(t, c.msgtype, counts[t], c.encoding) for t, c in first.items()]
 
 
-def _directory_info(path: Path) -> BagInfo:
-    meta = read_metadata(path)
-    files = []
-    for name in meta["relative_file_paths"]:
-        data = path / Path(str(name)).name
-        _summary(data)  # a truncated file is an error, not a description
-        files.append(FileInfo(data.name, data.stat().st_size))
-    topics = []
+def _directory_info(path: Path, files: list[Path], meta: dict[str, Any]) -> BagInfo:
+    """A bag directory described by its metadata.yaml (its files are checked, not read)."""
+    scans = [scan_file(f) for f in files]  # a truncated file is an error, not a description
+    entries = []
     for entry in meta.get("topics_with_message_count") or []:
         topic = entry.get("topic_metadata") or {}
-        topics.append(TopicInfo(str(topic.get("name", "")), str(topic.get("type", "")),
-                                int(entry.get("message_count", 0)),
-                                str(topic.get("serialization_format", ""))))
+        entries.append(TopicInfo(str(topic.get("name", "")), str(topic.get("type", "")),
+                                 int(entry.get("message_count", 0)),
+                                 str(topic.get("serialization_format", ""))))
+    if not entries:
+        entries = _scanned_topics(scans)
+    topics, services = _split(entries)
 
     def ns(key: str, field: str) -> int:
         value = meta.get(key)
@@ -230,53 +232,61 @@ def _directory_info(path: Path) -> BagInfo:
 
     return BagInfo(
         path=path,
-        files=tuple(files),
+        files=tuple(FileInfo(_relative(path, f), f.stat().st_size) for f in files),
         storage_identifier=str(meta["storage_identifier"]),
         ros_distro=str(meta.get("ros_distro") or ""),
         version=int(meta["version"]),
         start_ns=ns("starting_time", "nanoseconds_since_epoch"),
         duration_ns=ns("duration", "nanoseconds"),
-        message_count=int(meta.get("message_count", sum(t.count for t in topics))),
-        topics=tuple(topics),
+        message_count=int(meta.get("message_count", sum(t.count for t in entries))),
+        topics=topics,
+        services=services,
     )
 
 
-def _file_info(path: Path) -> BagInfo:
-    summary = _summary(path)
-    if summary is None or summary.statistics is None:
-        raise BagError(f"{path}: MCAP file has no summary statistics; {_REINDEX_HINT}")
-    stats = summary.statistics
-    counts: dict[str, int] = {}
-    types: dict[str, str] = {}
-    encodings: dict[str, str] = {}
-    for cid, channel in sorted(summary.channels.items()):
-        schema = summary.schemas.get(channel.schema_id)
-        types.setdefault(channel.topic, schema.name if schema is not None else "")
-        encodings.setdefault(channel.topic, channel.message_encoding)
-        counts[channel.topic] = counts.get(channel.topic, 0) + stats.channel_message_counts.get(
-            cid, 0)
-    record = _rosbag2_record(path)
+def _relative(bag: Path, file: Path) -> str:
+    """A data file's name relative to the bag directory."""
+    try:
+        return str(file.relative_to(bag))
+    except ValueError:
+        return file.name
+
+
+def _scanned_info(path: Path, files: list[Path]) -> BagInfo:
+    """A ``.mcap`` file, or a directory without metadata.yaml, described by its files: their
+    summaries where complete, else their records (as reindex reads them)."""
+    scans = [scan_file(f) for f in files]
+    record = next((s.metadata for s in reversed(scans) if s.metadata), {})
     version = record.get("version")
-    empty = stats.message_count == 0
+    starts = [s.start_ns for s in scans if s.start_ns is not None]
+    ends = [s.end_ns for s in scans if s.end_ns is not None]
+    topics, services = _split(_scanned_topics(scans))
     return BagInfo(
         path=path,
-        files=(FileInfo(path.name, path.stat().st_size),),
+        files=tuple(FileInfo(_relative(path, f) if path.is_dir() else f.name,
+                             f.stat().st_size) for f in files),
         storage_identifier="mcap",
         ros_distro=str(record.get("ros_distro") or ""),
         version=version if isinstance(version, int) else None,
-        start_ns=0 if empty else stats.message_start_time,
-        duration_ns=0 if empty else stats.message_end_time - stats.message_start_time,
-        message_count=stats.message_count,
-        topics=tuple(TopicInfo(t, types[t], counts[t], encodings[t]) for t in counts),
+        start_ns=min(starts) if starts else 0,
+        duration_ns=max(ends) - min(starts) if starts else 0,
+        message_count=sum(s.message_count for s in scans),
+        topics=topics,
+        services=services,
     )
 
 
 def bag_info(path: str | Path) -> BagInfo:
-    """Describe the bag directory or ``.mcap`` file at ``path`` without reading messages.
+    """Describe the bag directory or ``.mcap`` file at ``path`` without decoding messages.
+
+    A directory with metadata.yaml is described by it, as rosbag2 does; a file, or a
+    directory without metadata, by its MCAP summary (or, without statistics, its records).
 
     Raises:
         BagError: one line saying why ``path`` is not a readable bag (as :func:`open_bag`).
     """
     bag_path = Path(path)
-    check_path(bag_path)
-    return _file_info(bag_path) if bag_path.is_file() else _directory_info(bag_path)
+    files, meta = bag_files(bag_path)
+    if meta is not None:
+        return _directory_info(bag_path, files, meta)
+    return _scanned_info(bag_path, files)

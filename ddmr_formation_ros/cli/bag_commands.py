@@ -2,13 +2,16 @@
 
 ``info BAG [--json]`` describes a bag as ``ros2 bag info`` does, from metadata.yaml or the MCAP
 summary, never reading the messages; ``export BAG --csv DIR [--topics T ...]`` writes one CSV
-per topic. Bad input ends as every subcommand's does: one line on stderr, exit status 2.
+per topic. Bad input ends as every subcommand's does: one line on stderr, exit status 2. An
+export that finds fewer messages than the bag says it holds writes what it found, says so on
+stderr and exits 1; a topic that cannot be decoded is named on stderr and left out.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +34,13 @@ def cmd_export(args: argparse.Namespace) -> int:
     result = export_csv(Path(args.bag), Path(args.csv), args.topics)
     for topic, (name, rows) in result.files.items():
         print(f"{topic}: {result.directory / name} ({rows} rows)")
+    for topic, why in result.skipped.items():
+        print(f"ddmr-formation export: note: {args.bag}: skipped {topic}: {why}",
+              file=sys.stderr)
+    if result.short:
+        print(f"ddmr-formation export: error: {args.bag}: fewer messages than the bag says it "
+              f"holds: {', '.join(result.short)}", file=sys.stderr)
+        return 1
     return 0
 
 
