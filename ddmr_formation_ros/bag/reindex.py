@@ -20,8 +20,8 @@ them). The new file replaces the damaged one atomically; the original is kept be
 from __future__ import annotations
 
 import io
+import itertools
 import os
-import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -29,7 +29,6 @@ from pathlib import Path
 
 import yaml
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
 from mcap.records import Channel as McapChannel
 from mcap.records import Chunk, Header, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -37,10 +36,13 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.rosbag2.storage_mcap import Channel, write_string
 
 from ddmr_formation_ros.bag.errors import BagError
+from ddmr_formation_ros.bag.source import MAGIC as _MAGIC
+from ddmr_formation_ros.bag.source import file_order as _file_order
+from ddmr_formation_ros.bag.source import is_complete as _is_complete
+from ddmr_formation_ros.bag.source import scan_file
 from ddmr_formation_ros.bag.writer import (
     BAG_VERSION,
     DEFAULT_CHUNK_SIZE,
-    ROS_DISTRO,
     McapFile,
     _dump_yaml,
     _parse_qos,
@@ -49,8 +51,7 @@ from ddmr_formation_ros.bag.writer import (
 
 __all__ = ["FileResult", "ReindexResult", "reindex"]
 
-_MAGIC = b"\x89MCAP0\r\n"
-_FOOTER_SIZE = 1 + 8 + 20  # opcode, length, summary start, summary offset start, summary crc
+_OP_CHUNK = 0x06
 _MAX_TIME = 2**63 - 1
 
 
@@ -131,12 +132,6 @@ class ReindexResult:
 # ------------------------------------------------------------------------------- files
 
 
-def _file_order(path: Path) -> tuple[int, int, str]:
-    """Sort key: rosbag2's ``<name>_<index>.mcap`` by index, then any other name."""
-    match = re.fullmatch(r".*_(\d+)\.mcap", path.name)
-    return (0, int(match.group(1)), path.name) if match else (1, 0, path.name)
-
-
 def _data_files(bag: Path) -> list[Path]:
     """The bag's MCAP files in rosbag2's order.
 
@@ -172,50 +167,31 @@ def _metadata_bytes(items: dict[str, str]) -> bytes:
 
 
 def _complete_summary(path: Path) -> FileResult | None:
-    """Read a complete file's summary; None when the file has no valid footer and summary."""
-    size = path.stat().st_size
-    if size < 2 * len(_MAGIC) + _FOOTER_SIZE:
+    """What a complete file holds (from its summary, else its records); None when the file
+    does not end with a footer and the closing magic (it is then recovered).
+
+    Raises:
+        BagError: the file is complete but cannot be read (it is not modified); another
+            profile.
+    """
+    if not _is_complete(path):
         return None
-    with path.open("rb") as f:
-        f.seek(-len(_MAGIC), io.SEEK_END)
-        if f.read() != _MAGIC:
-            return None
-        f.seek(0)
-        try:
-            reader = make_reader(f)
-            summary = reader.get_summary()
-            if summary is None or summary.statistics is None:
-                return None
-            bag_metadata = next(
-                (
-                    m.metadata.get("serialized_metadata")
-                    for m in reader.iter_metadata()
-                    if m.name == "rosbag2"
-                ),
-                None,
-            )
-        except (McapError, EOFError, ValueError, OSError, KeyError):
-            return None
-    stats = summary.statistics
-    channels: dict[int, _Channel] = {}
-    for cid, channel in sorted(summary.channels.items()):
-        schema = summary.schemas.get(channel.schema_id)
-        channels[cid] = _Channel(
-            channel.topic,
-            schema.name if schema is not None else "",
-            channel.message_encoding,
-            dict(channel.metadata),
-            int(stats.channel_message_counts.get(cid, 0)),
-        )
-    count = int(stats.message_count)
+    try:
+        scan = scan_file(path)
+    except BagError as err:
+        raise BagError(f"{err} (a complete file: reindex does not modify it)") from None
+    channels = {
+        cid: _Channel(c.topic, c.msgtype, c.encoding, dict(c.metadata), c.count)
+        for cid, c in scan.channels.items()
+    }
     return FileResult(
         path.name,
         recovered=False,
-        message_count=count,
-        start_ns=int(stats.message_start_time) if count else None,
-        end_ns=int(stats.message_end_time) if count else None,
+        message_count=scan.message_count,
+        start_ns=scan.start_ns,
+        end_ns=scan.end_ns,
         channels=channels,
-        bag_metadata=bag_metadata,
+        bag_metadata=_dump_yaml(scan.metadata) if scan.metadata else None,
     )
 
 
@@ -282,6 +258,31 @@ def _records(f: io.BufferedReader, end: int) -> Iterator[object]:
             yield record
 
 
+def _partial_chunk(f: io.BufferedReader, end: int, size: int) -> Iterator[object]:
+    """The whole records of an uncompressed chunk cut short at the end of the file (the chunk
+    being written when the recorder stopped), starting at offset ``end``; none otherwise."""
+    f.seek(end)
+    head = f.read(9 + 8 + 8 + 8 + 4 + 4)
+    if len(head) < 41 or head[0] != _OP_CHUNK:
+        return
+    if int.from_bytes(head[37:41], "little"):  # compressed: a partial stream does not decode
+        return
+    records_length = f.read(8)
+    if len(records_length) < 8:
+        return
+    data = f.read(min(int.from_bytes(records_length, "little"), size - end))
+    whole = 0
+    while whole + 9 <= len(data):
+        record_end = whole + 9 + int.from_bytes(data[whole + 1:whole + 9], "little")
+        if record_end > len(data):
+            break
+        whole = record_end
+    if whole:
+        yield from breakup_chunk(Chunk(compression="", data=data[:whole], message_end_time=0,
+                                       message_start_time=0, uncompressed_crc=0,
+                                       uncompressed_size=whole))
+
+
 class _Damaged(Exception):
     """A record in the middle of a file cannot be read; recovery stops before it."""
 
@@ -308,7 +309,7 @@ def _recover(path: Path, tmp: Path) -> FileResult:
         out: McapFile | None = None
         try:
             compression = _first_chunk_compression(f, end)
-            for record in _records(f, end):
+            for record in itertools.chain(_records(f, end), _partial_chunk(f, end, size)):
                 if isinstance(record, Header):
                     library = record.library
                     continue
@@ -409,8 +410,25 @@ def _embedded_metadata(files: list[FileResult]) -> dict[str, object]:
     return {}
 
 
-def _topic_entries(files: list[FileResult]) -> list[dict[str, object]]:
-    """``topics_with_message_count`` in order of first appearance, counts over every file."""
+def _recorded_topics(previous: dict[str, object]) -> dict[str, dict[str, object]]:
+    """Topic name -> its ``topic_metadata`` in the previous metadata.yaml."""
+    out: dict[str, dict[str, object]] = {}
+    entries = previous.get("topics_with_message_count")
+    for entry in entries if isinstance(entries, list) else []:
+        topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
+        if isinstance(topic, dict) and isinstance(topic.get("name"), str):
+            out[str(topic["name"])] = topic
+    return out
+
+
+def _topic_entries(files: list[FileResult], previous: dict[str, object] | None = None
+                   ) -> list[dict[str, object]]:
+    """``topics_with_message_count`` in order of first appearance, counts over every file.
+
+    QoS and type hash come from the channel metadata; where a channel has none, from the
+    previous metadata.yaml (what the bag recorded is kept, nothing is invented).
+    """
+    recorded = _recorded_topics(previous or {})
     topics: dict[str, dict[str, object]] = {}
     counts: dict[str, int] = {}
     for result in files:
@@ -424,12 +442,16 @@ def _topic_entries(files: list[FileResult]) -> list[dict[str, object]]:
                 )
             except BagError:
                 qos = []
+            before = recorded.get(channel.topic, {})
             topics[channel.topic] = {
                 "name": channel.topic,
                 "type": channel.msgtype,
                 "serialization_format": channel.encoding,
-                "offered_qos_profiles": qos,
-                "type_description_hash": channel.metadata.get("topic_type_hash", ""),
+                "offered_qos_profiles": qos
+                if channel.metadata.get("offered_qos_profiles") or not before
+                else before.get("offered_qos_profiles", qos),
+                "type_description_hash": channel.metadata.get("topic_type_hash")
+                or before.get("type_description_hash", ""),
             }
     return [{"topic_metadata": t, "message_count": counts[name]} for name, t in topics.items()]
 
@@ -444,14 +466,14 @@ def _bag_metadata(
     start = min(starts) if starts else _MAX_TIME
     duration = max(0, max(ends) - start) if starts and ends else 0
     custom = previous.get("custom_data", embedded.get("custom_data"))
-    distro = previous.get("ros_distro") or embedded.get("ros_distro") or ROS_DISTRO
+    distro = previous.get("ros_distro") or embedded.get("ros_distro") or ""
     return {
         "version": BAG_VERSION,
         "storage_identifier": "mcap",
         "duration": {"nanoseconds": duration},
         "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": count,
-        "topics_with_message_count": _topic_entries(files),
+        "topics_with_message_count": _topic_entries(files, previous),
         "compression_format": "",
         "compression_mode": "",
         "relative_file_paths": [f.name for f in files],

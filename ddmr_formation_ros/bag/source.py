@@ -28,7 +28,7 @@ from ddmr_formation_ros.bag.errors import BagError
 
 __all__ = [
     "MAGIC", "REINDEX_HINT", "ChannelInfo", "FileScan", "bag_files", "decoder_for",
-    "file_messages", "file_order", "is_service_event", "load_metadata", "scan_file",
+    "file_messages", "file_order", "is_complete", "is_service_event", "load_metadata", "scan_file",
     "service_name",
 ]
 
@@ -196,7 +196,7 @@ def _rosbag2_info(serialized: str) -> dict[str, Any]:
     return info if isinstance(info, dict) else {}
 
 
-def _is_complete(path: Path) -> bool:
+def is_complete(path: Path) -> bool:
     """Whether the file ends with a Footer record and the closing magic."""
     size = path.stat().st_size
     if size < 2 * len(MAGIC) + _FOOTER:
@@ -227,7 +227,7 @@ def scan_file(path: Path) -> FileScan:
         BagError: not MCAP, another profile, truncated (no footer) or damaged.
     """
     _check_head(path)
-    if not _is_complete(path):
+    if not is_complete(path):
         raise BagError(f"{path}: MCAP file truncated (no footer); {REINDEX_HINT}")
     scan = _scan_summary(path)
     return scan if scan is not None else _scan_records(path)
