@@ -399,7 +399,8 @@ def _typestore_decoder(channel: ChannelInfo) -> Callable[[bytes], Any]:
     name = _msg_name(channel.msgtype)
     if name not in store.fielddefs:
         what = "no schema" if channel.schema is None else f"a {channel.schema.encoding} schema"
-        raise ValueError(f"{what}, and {channel.msgtype} is not a Jazzy type")
+        known = f"{channel.msgtype} is not a Jazzy type" if name else "no type name"
+        raise ValueError(f"{what}, and {known}")
     from ddmr_formation_ros.bag.reader import _tolerant_deserializer
 
     deserialize = _tolerant_deserializer(store)

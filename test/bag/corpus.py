@@ -83,8 +83,12 @@ def topics_of(service: bool = False, old_names: bool = False
 def write_mcap(path: Path, *, compression: str = "zstd", chunked: bool = True,
                statistics: bool = True, repeat_channels: bool = True, summary: bool = True,
                profile: str = "ros2", encoding: str = "cdr", service: bool = False,
-               old_names: bool = False, chunk_size: int = 1500) -> None:
-    """Write one MCAP file with the mcap library's writer (interleaved topics, 1 ms apart)."""
+               old_names: bool = False, chunk_size: int = 1500,
+               schemaless: str = "") -> None:
+    """Write one MCAP file with the mcap library's writer (interleaved topics, 1 ms apart).
+
+    ``schemaless``: a topic written without a schema (schema id 0).
+    """
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
             "none": CompressionType.NONE}[compression]
     topics = topics_of(service, old_names)
@@ -95,7 +99,8 @@ def write_mcap(path: Path, *, compression: str = "zstd", chunked: bool = True,
         w.start(profile=profile, library="corpus")
         ids = {}
         for topic, type_name, text, _ in topics:
-            sid = w.register_schema(type_name, "ros2msg", text.encode())
+            sid = 0 if topic == schemaless else w.register_schema(type_name, "ros2msg",
+                                                                  text.encode())
             ids[topic] = w.register_channel(topic, encoding, sid, {"offered_qos_profiles": ""})
         t = 1_000_000_000
         left = {topic: n for topic, _, _, n in topics}
@@ -277,6 +282,8 @@ class Item:
     """Damaged: whole messages reindex must recover (None: not damaged)."""
     claims_more: bool = False
     """Its metadata says it holds more messages than its files do."""
+    undecodable: tuple[str, ...] = ()
+    """Topics that cannot be decoded (no schema, a type rosbags does not know)."""
 
 
 def _dir(root: Path, name: str, make: Callable[[Path], None]) -> Path:
@@ -305,11 +312,12 @@ def build(root: Path) -> list[Item]:
         "mcap-norepeat": {"repeat_channels": False},
         "mcap-stats-no-channels": {"repeat_channels": False, "compression": "none"},
         "mcap-oldnames": {"old_names": True}, "mcap-services": {"service": True},
+        "mcap-schemaless": {"schemaless": "/custom"},
     }
     for name, kw in variants.items():
         path = root / f"{name}.mcap"
         write_mcap(path, **kw)  # type: ignore[arg-type]
-        add(name, path)
+        add(name, path, undecodable=(kw["schemaless"],) if "schemaless" in kw else ())
     for version in range(4, 10):
         bag = _dir(root, f"meta-v{version}", lambda b: write_mcap(b / "bag_0.mcap", service=True))
         write_metadata(bag, version)
