@@ -34,11 +34,11 @@ help:
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt requirements-dev.txt constraints.txt setup.py setup.cfg package.xml
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	@echo "Installing dependencies into $(VENV) (about 1-2 minutes the first time)"
-	@$(PIP) install -r requirements.txt -r requirements-dev.txt $(PIP_FILTER)
-	@$(PIP) install -e . $(PIP_FILTER)
+	@$(PIP) install -c constraints.txt -r requirements.txt -r requirements-dev.txt $(PIP_FILTER)
+	@$(PIP) install -c constraints.txt -e . $(PIP_FILTER)
 	@# An editable install does not install data_files: expose the ament index marker,
 	@# package.xml and config/ from the source tree, so get_package_share_directory() works.
 	@mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/ddmr_formation_ros
