@@ -417,11 +417,14 @@ def make_plan(bag: Bag, options: PlayOptions) -> PlayPlan:
     """
     options.check()
     remaps = parse_remaps(options.remap)
-    missing = [t for t in options.topics if t not in bag.topics]
+    # Service events are played only when named in ``topics`` (as ros2 bag play does).
+    asked = {t: m for t, m in bag.services.items() if t in options.topics}
+    available = dict(sorted({**bag.topics, **asked}.items()))
+    missing = [t for t in options.topics if t not in available]
     if missing:
         raise BagError(
             f"{bag.path}: no topic {', '.join(missing)} in the bag "
-            f"(it has {', '.join(bag.topics) or 'none'})"
+            f"(it has {', '.join([*bag.topics, *bag.services]) or 'none'})"
         )
     warnings = [f"excluded topic {t} is not in the bag" for t in options.exclude_topics
                 if t not in bag.topics]
@@ -431,7 +434,11 @@ def make_plan(bag: Bag, options: PlayOptions) -> PlayPlan:
     everything = not options.topics and regex is None
     profiles = offered_qos_profiles(bag.path)
     played: list[PlayedTopic] = []
-    for topic, msgtype in bag.topics.items():
+    unasked = [t for t in bag.services if t not in asked]
+    if unasked and not options.topics:
+        warnings.append(f"service events not played (name them in topics to play them): "
+                        f"{', '.join(unasked)}")
+    for topic, msgtype in available.items():
         matched = regex is not None and bool(regex.search(topic))
         chosen = everything or topic in selected or matched
         excluded = topic in options.exclude_topics or (
@@ -441,7 +448,7 @@ def make_plan(bag: Bag, options: PlayOptions) -> PlayPlan:
             played.append(PlayedTopic(topic, remaps.get(topic, topic), msgtype,
                                       choose_qos(profiles.get(topic, [])),
                                       bag.message_counts.get(topic, 0)))
-    unknown = [old for old in remaps if old not in bag.topics]
+    unknown = [old for old in remaps if old not in available]
     if unknown:
         raise BagError(f"{bag.path}: remapped topic {', '.join(unknown)} is not in the bag")
     targets: dict[str, PlayedTopic] = {}

@@ -127,3 +127,17 @@ def test_reindex(items: list[corpus.Item], tmp_path: Path) -> None:
             exported = corpus.run_cli(["export", str(copy), "--csv", str(tmp_path / item.name)])
             assert exported.rc == 0, (item.name, exported.err)
             assert sum(_rows(exported.out).values()) == item.recoverable, item.name
+
+
+def test_play_plan_skips_service_events_unless_named(tmp_path: Path) -> None:
+    from ddmr_formation_ros.bag.player import PlayOptions, make_plan
+    from ddmr_formation_ros.bag.reader import open_bag
+
+    path = tmp_path / "services.mcap"
+    corpus.write_mcap(path, service=True)
+    with open_bag(path) as bag:
+        plan = make_plan(bag, PlayOptions(bag=str(path)))
+        assert corpus.SERVICE_TOPIC not in {t.source for t in plan.topics}
+        assert any("service events not played" in w for w in plan.warnings)
+        named = make_plan(bag, PlayOptions(bag=str(path), topics=(corpus.SERVICE_TOPIC,)))
+        assert [(t.source, t.count) for t in named.topics] == [(corpus.SERVICE_TOPIC, 10)]
