@@ -381,12 +381,33 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
     the same results.
 
     Raises:
-        BagError: see :func:`open_bag`.
+        BagError: see :func:`open_bag`; also when the data files hold fewer messages of these
+            topics than metadata.yaml lists (the metrics would be silently partial).
     """
     bag_path = Path(path)
-    files = data_files(bag_path)
+    files, info = bag_files(bag_path)
+    if info is not None:
+        _check_run_counts(bag_path, files, info)
     run = _read_run_indexed(bag_path, files)
     return run if run is not None else _read_run_records(bag_path)
+
+
+def _check_run_counts(path: Path, files: list[Path], info: dict[str, Any]) -> None:
+    """Refuse a bag whose files hold fewer messages of a run topic than metadata.yaml lists.
+
+    Raises:
+        BagError: naming the topics, with what metadata.yaml lists and what the files hold.
+    """
+    found: dict[str, int] = {}
+    for file in files:
+        for channel in scan_file(file).channels.values():
+            found[channel.topic] = found.get(channel.topic, 0) + channel.count
+    short = [f"{topic} ({found.get(topic, 0)} of {n})"
+             for topic, n in _claimed_counts(info).items()
+             if _RUN_TOPIC.match(topic) and found.get(topic, 0) < n]
+    if short:
+        raise BagError(f"{path}: the data files hold fewer messages than metadata.yaml lists: "
+                       f"{', '.join(short)}")
 
 
 def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:

@@ -214,3 +214,17 @@ def test_read_run_on_a_bag_without_robots(tmp_path: Path) -> None:
         )
     assert read_run(tmp_path / "clock").robots == {}
     assert not math.isnan(0.0)
+
+
+def test_read_run_refuses_a_bag_holding_fewer_messages_than_its_metadata(tmp_path: Path) -> None:
+    write_run(tmp_path / "run")
+    meta_path = tmp_path / "run" / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    for entry in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if entry["topic_metadata"]["name"] == "/robot1/ground_truth":
+            n = entry["message_count"]
+            entry["message_count"] = n + 3
+    meta_path.write_text(yaml.safe_dump(meta))
+    expected = rf"fewer messages .*/robot1/ground_truth \({n} of {n + 3}\)"
+    with pytest.raises(BagError, match=expected):
+        read_run(tmp_path / "run")
