@@ -386,17 +386,18 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
     """
     bag_path = Path(path)
     files, info = bag_files(bag_path)
-    if info is not None:
-        _check_run_counts(bag_path, files, info)
+    _check_run_counts(bag_path, files, info)
     run = _read_run_indexed(bag_path, files)
     return run if run is not None else _read_run_records(bag_path)
 
 
-def _check_run_counts(path: Path, files: list[Path], info: dict[str, Any]) -> None:
-    """Refuse a bag whose files hold fewer messages of a run topic than metadata.yaml lists.
+def _check_run_counts(path: Path, files: list[Path], info: dict[str, Any] | None) -> None:
+    """Check the files as :func:`open_bag` does (MCAP, profile, complete), and refuse a bag
+    whose files hold fewer messages of a run topic than metadata.yaml lists.
 
     Raises:
-        BagError: naming the topics, with what metadata.yaml lists and what the files hold.
+        BagError: see :func:`~.source.scan_file`; or naming the topics, with what
+            metadata.yaml lists and what the files hold.
     """
     found: dict[str, int] = {}
     for file in files:

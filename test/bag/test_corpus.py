@@ -96,6 +96,10 @@ def test_metrics(items: list[corpus.Item], digests: dict[str, str], tmp_path: Pa
         line = _one_line_error(outcome, item.name)  # none of them has a robot
         if item.readable:
             assert "no robot" in line, line
+        else:  # what is wrong, and reindex only where it can help
+            assert ("truncated" in line) == ("reindex" in line) == (
+                item.recoverable is not None), line
+            assert item.recoverable is not None or "profile" in line, line
         assert corpus.sha256(item.path) == digests[item.name], item.name
 
 
