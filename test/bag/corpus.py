@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2._dynamic import serialize_dynamic
 
@@ -42,6 +41,7 @@ EVENT = (
     ]),
 )
 SERVICE_TOPIC = "/add/_service_event"
+MAGIC = b"\x89MCAP0\r\n"
 COUNTS = {"/chatter": 60, "/num": 50, "/custom": 40}
 """The plain topics of most items and their message counts (150 in all)."""
 
@@ -120,18 +120,11 @@ def write_mcap(path: Path, *, compression: str = "zstd", chunked: bool = True,
 
 def strip_summary(path: Path) -> None:
     """Drop the summary section: a complete file whose footer points at no summary."""
-    with path.open("rb") as f:
-        summary_start = make_reader(f).get_summary() and _footer(path)[0]
     data = path.read_bytes()
-    end = summary_start if summary_start else len(data) - 8 - 29
+    summary_start = int.from_bytes(data[-8 - 20:-8 - 12], "little")
+    end = summary_start or len(data) - 8 - 29
     footer = bytes([0x02]) + (20).to_bytes(8, "little") + bytes(20)
-    path.write_bytes(data[:end] + footer + data[:8])
-
-
-def _footer(path: Path) -> tuple[int, int]:
-    data = path.read_bytes()
-    foot = data[-8 - 20:-8]
-    return int.from_bytes(foot[:8], "little"), int.from_bytes(foot[8:16], "little")
+    path.write_bytes(data[:end] + footer + MAGIC)
 
 
 def write_metadata(bag: Path, version: int, *, layout: str = "relative",
@@ -240,22 +233,20 @@ def whole_messages_before(path: Path, cut: int) -> int:
 
 
 def _messages_in(path: Path, chunk_offset: int) -> int:
+    """Messages of the (complete) chunk record at ``chunk_offset`` of ``path``."""
+    from io import BytesIO
+
+    from mcap.records import Chunk, Message
     from mcap.stream_reader import StreamReader, breakup_chunk
 
     with path.open("rb") as f:
-        f.seek(0)
-        for record in StreamReader(f, emit_chunks=True).records:
-            if type(record).__name__ == "Chunk" and record.message_start_time is not None:
-                pass
         f.seek(chunk_offset)
         head = f.read(9)
         body = f.read(int.from_bytes(head[1:], "little"))
-    from io import BytesIO
-
-    stream = BytesIO(b"\x89MCAP0\r\n" + head + body)
-    chunk = next(r for r in StreamReader(stream, emit_chunks=True, skip_magic=False).records
-                 if type(r).__name__ == "Chunk")
-    return sum(type(r).__name__ == "Message" for r in breakup_chunk(chunk))
+    stream = BytesIO(MAGIC + head + body)
+    chunk = next(r for r in StreamReader(stream, emit_chunks=True).records
+                 if isinstance(r, Chunk))
+    return sum(isinstance(r, Message) for r in breakup_chunk(chunk))
 
 
 def sha256(path: Path) -> str:
