@@ -39,11 +39,11 @@ help:
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml $(TF2_MSGS_FILES)
+$(STAMP): requirements.txt requirements-dev.txt constraints.txt setup.py setup.cfg package.xml $(TF2_MSGS_FILES)
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	@echo "Installing dependencies into $(VENV) (about 1-2 minutes the first time)"
-	@$(PIP) install -r requirements.txt -r requirements-dev.txt $(PIP_FILTER)
-	@$(PIP) install -e . $(PIP_FILTER)
+	@$(PIP) install -c constraints.txt -r requirements.txt -r requirements-dev.txt $(PIP_FILTER)
+	@$(PIP) install -c constraints.txt -e . $(PIP_FILTER)
 	@# tf2_msgs (TFMessage for /tf, /tf_static) is no wheel on PyPI: generate and build it
 	@# against the installed ros-jazzy wheels (C and Python type support, ~15 s) and install
 	@# it into the venv like a wheel-installed interface package. Log: $(TF2_MSGS_BUILD)/build.log

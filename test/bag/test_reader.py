@@ -192,18 +192,19 @@ def test_open_bag_reports_truncated_and_garbage_metadata(tmp_path: Path) -> None
     write_run(tmp_path / "run")
     data = tmp_path / "run" / "run_0.mcap"
     data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
-    with pytest.raises(BagError, match="truncated or damaged") as err:
+    with pytest.raises(BagError, match="truncated") as err:
         open_bag(tmp_path / "run")
     assert "reindex" in one_line(err)
-    with pytest.raises(BagError, match="truncated or damaged"):
+    with pytest.raises(BagError, match="truncated"):
         open_bag(data)
     (tmp_path / "run" / "metadata.yaml").write_text("{: [")
     with pytest.raises(BagError, match="unreadable metadata"):
         open_bag(tmp_path / "run")
     data.write_bytes(b"")
     (tmp_path / "run" / "metadata.yaml").unlink()
-    with pytest.raises(BagError, match="reindex"):
+    with pytest.raises(BagError, match="empty") as err:  # nothing reindex could recover
         open_bag(tmp_path / "run")
+    assert "reindex" not in one_line(err)
 
 
 def test_read_run_on_a_bag_without_robots(tmp_path: Path) -> None:
@@ -213,3 +214,17 @@ def test_read_run_on_a_bag_without_robots(tmp_path: Path) -> None:
         )
     assert read_run(tmp_path / "clock").robots == {}
     assert not math.isnan(0.0)
+
+
+def test_read_run_refuses_a_bag_holding_fewer_messages_than_its_metadata(tmp_path: Path) -> None:
+    write_run(tmp_path / "run")
+    meta_path = tmp_path / "run" / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    for entry in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        if entry["topic_metadata"]["name"] == "/robot1/ground_truth":
+            n = entry["message_count"]
+            entry["message_count"] = n + 3
+    meta_path.write_text(yaml.safe_dump(meta))
+    expected = rf"fewer messages .*/robot1/ground_truth \({n} of {n + 3}\)"
+    with pytest.raises(BagError, match=expected):
+        read_run(tmp_path / "run")
