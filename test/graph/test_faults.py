@@ -44,6 +44,7 @@ from support import (
     wait_started,
 )
 
+from ddmr_formation_ros import protocol as proto
 from ddmr_formation_ros.bag.reader import open_bag, read_run
 from ddmr_formation_ros.launcher.graph import NODE_MODULES, graph_nodes
 from ddmr_formation_ros.settings import load_settings
@@ -84,6 +85,17 @@ def _per_step_counts(bag: Path) -> dict[str, int]:
     return counts
 
 
+def _published_by(topic: str, executable: str, namespace: str) -> bool:
+    """Whether ``executable`` in ``namespace`` publishes ``topic`` (the graph's topic table)."""
+    if executable == "formation_planner_node":
+        return not any(topic == f"/{r}/{t}" for r in ("robot1", "robot2", "robot3")
+                       for t in (proto.GROUND_TRUTH, proto.ODOM, proto.JOINT_STATES,
+                                 proto.TORQUE_CMD))
+    mine = ((proto.GROUND_TRUTH, proto.ODOM, proto.JOINT_STATES) if executable == "plant_node"
+            else (proto.TORQUE_CMD,))
+    return topic in {f"{namespace}/{t}" for t in mine}
+
+
 def _opens_in_rosbags(bag: Path) -> int:
     """Messages rosbags reads from the bag (it must open without reindexing)."""
     with AnyReader([bag]) as reader:
@@ -111,11 +123,17 @@ def test_sigkill_in_lockstep(tmp_path: Path, executable: str, namespace: str) ->
         assert f"launch: node {namespace}/{executable} was killed by SIGKILL" in err
         assert "Traceback" not in err
     # The bag is closed: it opens as it is, every topic from step 0 without a gap, and every
-    # per-step topic stops within two steps of the others (only the step in flight is lost).
+    # per-step topic of the nodes still alive stops within two steps of the others (only the
+    # step in flight is lost). The killed node's own topics may end one step earlier still:
+    # its last message can reach its peer and die with the process before it reached the
+    # recorder (measured: robot2's plant acted on command 110 that the bag lacks: 113 / 110).
     assert _opens_in_rosbags(bag) > 0
     steps = assert_consecutive_steps(bag)
     counts = _per_step_counts(bag)
-    assert max(counts.values()) - min(counts.values()) <= 2, counts
+    own = {t for t in counts if _published_by(t, executable, namespace)}
+    alive = [n for t, n in counts.items() if t not in own]
+    assert max(alive) - min(alive) <= 2, counts
+    assert all(max(alive) - counts[t] <= 3 for t in own), counts
     assert killed_at * 100 <= steps <= (killed_at + 1.5) * 100, (killed_at, steps)
     print(f"{namespace}/{executable}: killed after t = {killed_at:.2f} s, bag holds steps 0.."
           f"{steps - 1} on every topic, {max(counts.values())} on the longest")
