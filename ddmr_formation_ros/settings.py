@@ -587,7 +587,7 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         v["trajectory.heading"],
     )
     # Lockstep has no delay; in real time a command may act up to a period late, which the
-    # lockstep gains do not tolerate (README, "Controller tuning"): each mode has its own set.
+    # lockstep gains do not tolerate (docs/tuning.md): each mode has its own set.
     # Both sets are checked whatever the mode, each value under its own name.
     gain_sets = {prefix: _gain_set(v, prefix) for prefix in ("controller.", "controller.realtime.")}
     gains = ControllerGains(

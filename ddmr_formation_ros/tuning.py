@@ -15,7 +15,7 @@ and the graph run:
 
 ``ddmr-formation tune --out DIR`` writes DIR/tuning.csv (a row per gain set) and
 DIR/tuning.png (disturbed MSE against torque-change RMS, the trade-off, with the delay-stable
-sets marked); the README's tuning section is made from them.
+sets marked); docs/tuning.md is made from them.
 """
 
 from __future__ import annotations

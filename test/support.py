@@ -172,8 +172,8 @@ def launch_graph(tmp_path: Path, scenario: str,
 
 def wait_recorded(topics: list[str], timeout: float = 60.0) -> None:
     """Wait until the recorder subscribes to every topic. In real time nothing waits for it
-    (README, Faults), so a test that needs a topic in the bag from some moment on waits for
-    this first (asked of the ROS graph by a node of the test's own)."""
+    (docs/robustness.md, Faults), so a test that needs a topic in the bag from some moment on
+    waits for this first (asked of the ROS graph by a node of the test's own)."""
     import rclpy
 
     context = rclpy.Context()

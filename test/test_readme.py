@@ -1,4 +1,4 @@
-"""The README's parameter table is the schema's (settings.PARAMETERS), row for row.
+"""The parameter table of docs/parameters.md is the schema's (settings.PARAMETERS), row for row.
 
 To regenerate it after changing the schema: ``python -m test.test_readme`` prints the table.
 """
@@ -10,17 +10,17 @@ from pathlib import Path
 
 from ddmr_formation_ros.settings import PARAMETERS, ParamSpec
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+PARAMETERS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 _ROW = re.compile(r"^\| `(?P<name>[a-z_.]+)` \| (?P<type>\w+) \| `(?P<default>[^`]*)` \| .*\|$")
 
 
 def table_row(spec: ParamSpec) -> str:
-    """The README row of one parameter."""
+    """The table row of one parameter."""
     return f"| `{spec.name}` | {spec.type} | `{spec.default}` | {spec.description} |"
 
 
-def test_readme_parameter_table_matches_the_schema() -> None:
-    rows = [line for line in README.read_text(encoding="utf-8").splitlines()
+def test_parameter_table_matches_the_schema() -> None:
+    rows = [line for line in PARAMETERS_PAGE.read_text(encoding="utf-8").splitlines()
             if _ROW.match(line)]
     assert rows == [table_row(p) for p in PARAMETERS]
 

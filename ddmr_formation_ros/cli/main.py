@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start only this part of the graph, for running it across hosts: a "
                         "robot name (its plant and controller), planner or recorder; "
                         "repeatable. Every host gives the same scenario, ROS_DOMAIN_ID and "
-                        "--bag/--no-bag choice; see README 'Running across hosts'")
+                        "--bag/--no-bag choice; see docs/multi-host.md")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     add_view_option(p)
     _add_bag_args(p)

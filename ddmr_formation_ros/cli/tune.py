@@ -1,7 +1,7 @@
 """``ddmr-formation tune --out DIR``: the controller tuning study (``ddmr_formation_ros.tuning``).
 
 Runs the offline core over a grid of gains and writes DIR/tuning.csv and DIR/tuning.png (the
-trade-off between tracking and smoothness that the README's "Controller tuning" shows).
+trade-off between tracking and smoothness that docs/tuning.md shows).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ def add_view_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--view", nargs="?", const=_DEFAULT, default=None, metavar="[HOST:]PORT",
                    help="also serve every topic live to Foxglove/Lichtblick (Foxglove "
                    f"WebSocket, subprotocol foxglove.sdk.v1) on HOST:PORT (default {_DEFAULT}, "
-                   "loopback only); see README 'Live view'")
+                   "loopback only); see docs/live-view.md")
 
 
 def cmd_view(args: argparse.Namespace) -> int:

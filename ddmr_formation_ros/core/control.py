@@ -35,7 +35,7 @@ class ControllerGains:
     """Gains of one robot's controller.
 
     The defaults are the lockstep set, tuned for the 0.01 s control period with no delay
-    (README, "Controller tuning"): K = 30, kp = 2500, kd = 120. One wheel mode of the sampled
+    (docs/tuning.md): K = 30, kp = 2500, kd = 120. One wheel mode of the sampled
     loop (inner and outer together) then has the poles z = 0.764 +- 0.026j and -0.333
     (spectral radius 0.765); the team stays stable with the controller's mass and inertia off
     by -20 % to +25 %. They have no margin for delay: with every command one period late the

@@ -79,7 +79,7 @@ class _Interrupted(Exception):
 def _ends_when_stopped(settings: Settings, workers: Sequence[Child]) -> bool:
     """Whether being stopped (SIGINT/SIGTERM) is the normal end of this host's part of the
     graph: a host with only the recorder, or, in real time, a host without the planner (the
-    time keeper runs on another host, see README "Running across hosts")."""
+    time keeper runs on another host, see docs/multi-host.md)."""
     if not workers:
         return True
     realtime = settings.scenario.time_mode == "realtime"

@@ -35,7 +35,7 @@ def runs() -> dict[str, dict[str, np.ndarray]]:
 
 
 # The eight's peak is the start from rest: its slot moves at 0.5 m/s from t = 0 (5 mm a period);
-# a few mm with the default gains (README, "Controller tuning").
+# a few mm with the default gains (docs/tuning.md).
 @pytest.mark.parametrize(("name", "limit"), [("circle", 5e-3), ("eight", 6e-3),
                                              ("circle_disturbed", 3e-2),
                                              ("eight_disturbed", 3e-2)])

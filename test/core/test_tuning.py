@@ -1,6 +1,6 @@
 """The default gains and estimator meet the project's targets and keep their margins.
 
-Targets (README, "Controller tuning"): with the lockstep set, every robot and axis at most
+Targets (docs/tuning.md): with the lockstep set, every robot and axis at most
 4.5e-10 m^2 undisturbed and 1e-6 m^2 disturbed, over the whole run from rest and after
 settling (samples from SETTLED_AFTER = 5 s on); on the disturbed scenarios, after the first
 second, the torque-change RMS and the yaw-rate error std at most 0.05 (N m, rad/s), the torque
@@ -126,7 +126,7 @@ def test_lockstep_set_has_no_delay_margin() -> None:
 
 def test_one_period_delay_bound_on_the_first_sample() -> None:
     """With a one-period delay nothing moves the robot over [0, D], so the first sampled error
-    is the slot's own displacement, about v0 D = 5 mm on the eight: the bound of the README
+    is the slot's own displacement, about v0 D = 5 mm on the eight: the bound of docs/tuning.md
     (whole-run MSE >= (v0 D)^2 / K = 2.0e-9 m^2 for robot1 on the eight)."""
     settings, _ = load_settings("eight", overrides={"scenario.duration": 0.05})
     err = closed_loop(settings, delay=True).error

@@ -2,7 +2,7 @@
 
 Only the report is checked (rows, columns, the verdict lines, nothing left running): timings on
 a shared 2-core machine say nothing, so no speed is asserted. The measurement itself is run by
-hand (README, Performance).
+hand (docs/performance.md).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Real rclpy, real DDS (this session's ROS_DOMAIN_ID, localhost only; the packet-l
 a network namespace of its own), real bags read back. Each test starts the graph on a config
 file unique to it, finds the node it hurts by that path (and the node's module and namespace)
 in the command line, and checks at the end that no process carrying the path is left. What
-each fault does is documented in the README, "Faults". (The recorder's SIGKILL is
+each fault does is documented in docs/robustness.md, "Faults". (The recorder's SIGKILL is
 test_recorder_crash.py; a Ctrl-C is test_launch.py.)
 """
 
