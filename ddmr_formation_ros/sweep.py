@@ -9,8 +9,12 @@ parameters only, so a run gives the same rows wherever, whenever and however oft
 :func:`execute` runs them, in this process or on a ``distributed.Client``, and writes each
 finished run's rows to ``DIR/parts/<run id>.json`` (atomically: a part is whole or absent);
 ``resume=True`` skips the run ids whose part is there. At the end ``DIR/runs.csv`` is assembled
-from the parts in the plan's order, and ``DIR/summary.json`` (:func:`summarize`) and the figures
-(:func:`plot`) are made from it. Nothing here imports rclpy.
+from the parts in the plan's order, and ``DIR/summary.json`` (:func:`summarize`), its table
+``DIR/summary.md`` (:func:`summary_markdown`) and the figures (:func:`plot`) are made from it.
+Nothing here imports rclpy.
+
+A list-valued parameter (``controller.outer_gain`` [kx, ky]) takes lists as grid values, and a
+scalar is broadcast to the parameter's length (:func:`broadcast`: 20 gives [20.0, 20.0]).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ import numpy as np
 
 from .core.metrics import Metrics, _finite_or_null, edge_metrics
 from .progress import RunProgress
-from .settings import load_settings
+from .settings import DOUBLES, SPECS, STRINGS, load_settings
 
 SEED = "noise.seed"
 DURATION = "scenario.duration"
@@ -65,7 +69,8 @@ class SweepPlan:
 
     scenario: a shipped scenario name; seeds: values of noise.seed; grid: parameter name to
     the values it takes (in order); duration: scenario.duration of every run (s; None: the
-    scenario's own); bags: also write one bag per run.
+    scenario's own); bags: also write one bag per run; fixed: further overrides every run
+    shares (e.g. ``scenario.time_mode``), not columns of runs.csv.
     """
 
     scenario: str
@@ -73,6 +78,7 @@ class SweepPlan:
     grid: Mapping[str, tuple[Any, ...]] = dataclasses.field(default_factory=dict)
     duration: float | None = None
     bags: bool = False
+    fixed: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def parameters(self) -> tuple[str, ...]:
@@ -86,8 +92,8 @@ class SweepPlan:
                 for values in itertools.product(*self.grid.values())]
 
     def base_overrides(self) -> dict[str, Any]:
-        """The overrides every run shares (the duration, if given)."""
-        return {} if self.duration is None else {DURATION: self.duration}
+        """The overrides every run shares (``fixed`` and the duration, if given)."""
+        return {**self.fixed, **({} if self.duration is None else {DURATION: self.duration})}
 
     def runs(self, out: Path | None = None) -> list[RunSpec]:
         """Every run, grid point by grid point and seed by seed; with ``out`` and bags, each
@@ -112,6 +118,17 @@ class SweepPlan:
     def columns(self) -> list[str]:
         """The header of runs.csv."""
         return ["scenario", "seed", *self.parameters, "robot", *METRIC_COLUMNS]
+
+
+def broadcast(name: str, value: Any) -> Any:
+    """A grid value of parameter ``name`` as the settings take it: a scalar given to a
+    list-valued parameter (double_array, string_array) becomes a list of the default's length
+    (``controller.outer_gain`` 20 gives [20.0, 20.0]); anything else is returned as is (the
+    settings check it)."""
+    spec = SPECS.get(name)
+    if spec is None or spec.type not in (DOUBLES, STRINGS) or isinstance(value, list | tuple):
+        return value
+    return [value] * len(spec.default)
 
 
 def run_id(scenario: str, overrides: Mapping[str, Any]) -> str:
@@ -195,7 +212,9 @@ def execute(
         progress.done()
     rows = assemble(plan, out)
     write_csv(plan, rows, out / "runs.csv")
-    (out / "summary.json").write_text(json.dumps(summarize(plan, rows), indent=2) + "\n")
+    summary = summarize(plan, rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.md").write_text(summary_markdown(summary))
     plot(plan, rows, out)
     return rows
 
@@ -299,6 +318,43 @@ def summarize(plan: SweepPlan, rows: Sequence[Mapping[str, Any]]) -> dict[str, A
     })
 
 
+SUMMARY_FIGURES = ("mse_x", "mse_y")
+"""The figures summary.md tabulates."""
+
+
+def number(value: float | None) -> str:
+    """A figure in a table: 4 significant digits, '-' when undefined (None or NaN)."""
+    return "-" if value is None or not math.isfinite(value) else f"{value:.4e}"
+
+
+def interval(ci95: Sequence[float | None]) -> str:
+    """A 95 % interval in a table: ``[low, high]``, '-' when undefined (fewer than 2 values)."""
+    low, high = ci95
+    if low is None or high is None or not (math.isfinite(low) and math.isfinite(high)):
+        return "-"
+    return f"[{number(low)}, {number(high)}]"
+
+
+def summary_markdown(summary: Mapping[str, Any],
+                     figures: Sequence[str] = SUMMARY_FIGURES) -> str:
+    """summary.json (:func:`summarize`) as a Markdown table: a row per grid point, robot and
+    figure with mean, std, the 95 % interval of the mean, min, max and n over the seeds."""
+    params = list(summary["grid"])
+    head = [*(p.rsplit(".", 1)[-1] for p in params), "robot", "figure", "mean", "std",
+            "95 % interval", "min", "max", "n"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for point in summary["points"]:
+        cells = [_cell(point["parameters"][p]) for p in params]
+        for robot, by_figure in point["robots"].items():
+            for fig in figures:
+                s = by_figure[fig]
+                lines.append("| " + " | ".join([
+                    *cells, robot, fig, number(s["mean"]), number(s["std"]),
+                    interval(s["ci95"]), number(s["min"]), number(s["max"]), str(s["n"]),
+                ]) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _label(point: Mapping[str, Any]) -> str:
     """A grid point as a short label (``kp=400, kd=40``; the last name part only)."""
     return ", ".join(f"{k.rsplit('.', 1)[-1]}={_cell(v)}" for k, v in point.items()) or "all"
@@ -381,7 +437,8 @@ def _save(fig: Any, path: Path) -> Path:
 def _plan_json(plan: SweepPlan) -> dict[str, Any]:
     """The plan as sweep.json records it."""
     return {"scenario": plan.scenario, "duration": plan.duration, "seeds": list(plan.seeds),
-            "grid": {k: list(v) for k, v in plan.grid.items()}, "bags": plan.bags}
+            "grid": {k: list(v) for k, v in plan.grid.items()}, "bags": plan.bags,
+            **({"fixed": dict(plan.fixed)} if plan.fixed else {})}
 
 
 def local_client(workers: int | None = None) -> tuple[Any, Callable[[], None]]:

@@ -2,9 +2,9 @@
 
 Every combination of seed and grid values runs through the offline core on a LocalCluster of
 this machine, or on an existing cluster (``--scheduler``). Writes DIR/runs.csv,
-DIR/summary.json and the figures; Ctrl-C keeps the finished runs and ``--resume`` completes
-the sweep. Bad input (a parameter, a value, the scheduler) is one line and exit 2 before
-anything is written.
+DIR/summary.json, DIR/summary.md and the figures; Ctrl-C keeps the finished runs and
+``--resume`` completes the sweep. Bad input (a parameter, a value, the scheduler) is one
+line and exit 2 before anything is written.
 """
 
 from __future__ import annotations
@@ -34,11 +34,12 @@ def _seeds(args: argparse.Namespace) -> tuple[int, ...]:
 
 def _grid(items: list[str]) -> dict[str, tuple[Any, ...]]:
     """--grid PARAM=V1,V2,... options as {PARAM: values}; each value read as YAML (so
-    ``[1,2],[3,4]`` gives two lists)."""
+    ``[1,2],[3,4]`` gives two lists), a scalar of a list-valued parameter broadcast to its
+    length (``controller.outer_gain=20,30`` gives [20, 20] and [30, 30]; sweep.broadcast)."""
     import yaml
 
     from ..settings import parse_yaml
-    from ..sweep import SEED
+    from ..sweep import SEED, broadcast
 
     grid: dict[str, tuple[Any, ...]] = {}
     for item in items:
@@ -50,7 +51,7 @@ def _grid(items: list[str]) -> dict[str, tuple[Any, ...]]:
         if name in grid:
             raise CliError(f"--grid {name}: given twice")
         try:
-            values = parse_yaml(f"[{text}]")
+            values = [broadcast(name, v) for v in parse_yaml(f"[{text}]")]
         except yaml.YAMLError:
             raise CliError(f"--grid {item!r}: the values are not YAML scalars or lists") \
                 from None
@@ -108,6 +109,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "core on Dask: a LocalCluster with one worker process per core, or the cluster of "
             "--scheduler. Writes DIR/runs.csv (a row per run and robot), DIR/summary.json "
             "(per grid point, robot and figure: mean, std, min, max, 95 %% CI of the mean, n), "
+            "DIR/summary.md (its MSE rows as a table), "
             "DIR/boxplot.png and, for a two-parameter grid, DIR/heatmap.png. Ctrl-C keeps the "
             "finished runs; --resume completes the sweep."
         ),
@@ -119,7 +121,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     seeds.add_argument("--seed-list", metavar="S1,S2,...", help="these seeds")
     p.add_argument("--grid", action="append", default=[], metavar="PARAM=V1,V2,...",
                    help="sweep a parameter by its full name over these values (read as YAML), "
-                        "e.g. --grid controller.kp=400,900; repeatable: every combination")
+                        "e.g. --grid controller.kp=400,900; a list-valued parameter takes "
+                        "lists or a scalar for every element: controller.outer_gain="
+                        "[20,25],[30,30] or controller.outer_gain=20,30; repeatable: every "
+                        "combination")
     p.add_argument("--duration", type=float, help="override scenario.duration (s)")
     engine = p.add_mutually_exclusive_group()
     engine.add_argument("--workers", type=int, metavar="N",

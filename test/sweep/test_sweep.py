@@ -224,3 +224,40 @@ def test_a_run_without_bags_does_not_import_rclpy(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0, r.stderr
+
+
+def test_a_list_parameter_takes_lists_or_a_broadcast_scalar(tmp_path: Path) -> None:
+    from ddmr_formation_ros.cli.sweep import _grid
+
+    grid = _grid(["controller.outer_gain=20,[25,30]", "controller.kp=900"])
+    assert grid == {"controller.outer_gain": ([20, 20], [25, 30]), "controller.kp": (900,)}
+    assert sweep.broadcast("controller.kp", 900) == 900  # a scalar parameter: as is
+    plans = [sweep.SweepPlan(SCENARIO, (1,), _grid([f"controller.outer_gain={g}"]), 0.2)
+             for g in ("20", "[20,20]")]
+    for plan in plans:
+        plan.validate()
+    broadcast, listed = (sweep.execute(p, tmp_path / str(k), show_progress=False)
+                         for k, p in enumerate(plans))
+    assert broadcast == listed and broadcast[0]["controller.outer_gain"] == [20, 20]
+    summary = json.loads((tmp_path / "0" / "summary.json").read_text())
+    assert summary["points"][0]["parameters"] == {"controller.outer_gain": [20, 20]}
+    table = (tmp_path / "0" / "summary.md").read_text().splitlines()
+    assert table[0] == ("| outer_gain | robot | figure | mean | std | 95 % interval | min | "
+                        "max | n |")
+    assert table[2].startswith("| [20, 20] | robot1 | mse_x | ") and table[2].endswith(" | 1 |")
+    assert len(table) == 2 + 3 * 2  # a row per robot and figure
+
+
+def test_summary_markdown_gives_mean_std_interval_min_max_n() -> None:
+    s = sweep.stats([1e-9, 2e-9, 4e-9])
+    one = sweep.stats([3e-9])  # one seed: no std, no interval
+    summary = {"grid": {"controller.kp": [900]},
+               "points": [{"parameters": {"controller.kp": 900},
+                           "robots": {"robot2": {"mse_x": one, "mse_y": s}}}]}
+    lines = sweep.summary_markdown(summary).splitlines()
+    low, high = s["ci95"]
+    assert lines[2:] == [
+        "| 900 | robot2 | mse_x | 3.0000e-09 | - | - | 3.0000e-09 | 3.0000e-09 | 1 |",
+        f"| 900 | robot2 | mse_y | 2.3333e-09 | {s['std']:.4e} | [{low:.4e}, {high:.4e}] | "
+        "1.0000e-09 | 4.0000e-09 | 3 |",
+    ]
