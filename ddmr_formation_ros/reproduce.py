@@ -9,6 +9,13 @@ each is met, how every figure was obtained (scenario file and its sha256, the pa
 differ from the defaults, the seed, the package version, the commands) and the figures as
 relative image links.
 
+Seeds: with ``--seeds N`` the disturbed paper scenarios (circle_disturbed, eight_disturbed)
+also run over the noise seeds 1..N through the offline core (``tuning.closed_loop``, by the
+sweep machinery of :mod:`ddmr_formation_ros.sweep` in this process, not N graph runs), and the
+report gains their mean and 95 % interval of every robot's MSE e_x, e_y beside the single-seed
+graph figures and the paper's; the sweep's runs.csv, summary.json, summary.md and boxplot.png
+are kept under ``OUT/seeds/<scenario>/``.
+
 Scenarios: the paper's four (:data:`MAIN_SCENARIOS`) are mandatory when no selection is given;
 the optional ones (:data:`OPTIONAL_SCENARIOS`: the push pair, the N-robot formations, morph,
 lemniscate) are run and get their own sections when their file is shipped in ``config/``, and
@@ -91,7 +98,7 @@ TARGET_DISTURBED = 1e-6
 MARKER = ".ddmr-reproduce"
 """File that marks a directory as reproduce output (so a later run may replace it)."""
 MARKER_TEXT = "ddmr-formation reproduce output: the next reproduce run into it replaces it.\n"
-OUTPUT_ENTRIES = frozenset({MARKER, "REPORT.md", "bags", "figures"})
+OUTPUT_ENTRIES = frozenset({MARKER, "REPORT.md", "bags", "figures", "seeds"})
 """Everything reproduce writes at the top of the output directory."""
 OUT_LABEL = "<out>"
 """How the report names the output directory (never by its path)."""
@@ -100,6 +107,8 @@ ATTEMPTS = 3
 failure: a complete lockstep recording is always the same, so running again is safe."""
 EXIT_INCOMPLETE = 1
 """Exit status when a recording stays incomplete (as for a failed node)."""
+SEED_FILES = ("runs.csv", "summary.json", "summary.md", "boxplot.png")
+"""What reproduce keeps of a scenario's seed sweep, in OUT/seeds/<scenario>/."""
 SETTLED_FIELDS = ("mse_x_settled", "mse_y_settled")
 """Optional RobotMetrics attributes: the MSEs after settling, shown when present."""
 
@@ -123,6 +132,8 @@ class Options:
         scenarios: the scenarios asked for; None: the paper's four and every optional one
             shipped.
         show_progress: progress lines on stderr.
+        seeds: also run the disturbed paper scenarios over the noise seeds 1..seeds on the
+            offline core (see the module docstring); None: not.
     """
 
     out: Path
@@ -130,6 +141,7 @@ class Options:
     composed: bool = True
     scenarios: tuple[str, ...] | None = None
     show_progress: bool = True
+    seeds: int | None = None
 
 
 @dataclass(frozen=True)
@@ -159,6 +171,8 @@ class Outcome:
     messages: int = 0
     bag_sha256: str = ""
     push: PushFigures | None = None
+    seeds: Mapping[str, Any] | None = None
+    """summary.json of the scenario's seed sweep (``--seeds``), or None."""
 
 
 # ------------------------------------------------------------------------------ scenarios
@@ -223,6 +237,38 @@ def target_for(plan: Plan) -> float | None:
     if plan.name not in MAIN_SCENARIOS:
         return None
     return TARGET_DISTURBED if is_disturbed(plan.settings) else TARGET_UNDISTURBED
+
+
+def seeded(plan: Plan, options: Options) -> bool:
+    """This scenario also runs over ``options.seeds`` noise seeds: a disturbed paper
+    scenario, when --seeds is given."""
+    return (options.seeds is not None and plan.name in MAIN_SCENARIOS
+            and is_disturbed(plan.settings))
+
+
+def seed_plan(plan: Plan, options: Options) -> Any:
+    """The sweep.SweepPlan of a scenario's seeds 1..N, with the graph run's parameters."""
+    from .sweep import DURATION, SweepPlan
+
+    fixed = {k: v for k, v in plan.overrides.items() if k != DURATION}
+    return SweepPlan(plan.name, tuple(range(1, (options.seeds or 1) + 1)),
+                     duration=options.duration, fixed=fixed)
+
+
+def run_seeds(plan: Plan, options: Options, work: Path, dest: Path) -> dict[str, Any]:
+    """Run a scenario's seed sweep in this process (work: its scratch directory) and keep
+    :data:`SEED_FILES` in ``dest`` (the PNG normalized); its summary.json."""
+    import json
+
+    from .sweep import execute
+
+    execute(seed_plan(plan, options), work, client=None, show_progress=options.show_progress)
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in SEED_FILES:
+        shutil.copyfile(work / name, dest / name)
+        if name.endswith(".png"):
+            normalize_png(dest / name)
+    return json.loads((dest / "summary.json").read_text(encoding="utf-8"))
 
 
 def role(index: int) -> str:
@@ -405,7 +451,17 @@ def command_line(options: Options) -> str:
     argv.append("--composed" if options.composed else "--processes")
     if options.scenarios is not None:
         argv += ["--scenarios", ",".join(options.scenarios)]
+    if options.seeds is not None:
+        argv += ["--seeds", str(options.seeds)]
     return " ".join(argv)
+
+
+def seed_command(plan: Plan, options: Options) -> str:
+    """The sweep command that gives a scenario's seed sweep alone."""
+    argv = ["ddmr-formation", "sweep", "--scenario", plan.name, "--seeds", str(options.seeds)]
+    if options.duration is not None:
+        argv += ["--duration", _fmt_float(options.duration)]
+    return " ".join([*argv, "--out", f"{OUT_LABEL}/seeds/{plan.name}"])
 
 
 def scenario_commands(plan: Plan, options: Options) -> list[str]:
@@ -582,6 +638,44 @@ def _comparison(outcomes: Sequence[Outcome]) -> list[str]:
                  f"{PAPER_WORST[1]:.1e}", *ours])
     return _table(["figure", "paper MSE e_x (m²)", "paper MSE e_y (m²)", "this run",
                    "MSE e_x (m²)", "MSE e_y (m²)"], rows)
+
+
+def _seeds_section(outcomes: Sequence[Outcome], options: Options) -> list[str]:
+    """The disturbed scenarios over the noise seeds: per robot the mean and 95 % interval of
+    MSE e_x and e_y, beside the graph run's (one seed) and the paper's figures."""
+    from .sweep import interval, number
+
+    seeded_runs = [o for o in outcomes if o.seeds is not None]
+    n = options.seeds
+    lines = [f"## Over {n} noise seeds", "",
+             f"The disturbed scenarios again over the noise seeds `noise.seed` = 1..{n}, through "
+             "the offline core (`tuning.closed_loop`, the TeamStepper the graph's nodes run) by "
+             "the sweep machinery of `ddmr-formation sweep`, in this process: these are not "
+             f"{n} graph runs. Mean and 95 % interval of the mean (Student's t, n - 1 degrees "
+             "of freedom; '-' with fewer than 2 seeds) over the seeds of every robot's "
+             "whole-run MSE, beside the graph run above (the scenario file's seed) and the "
+             "paper's figures (m²).", ""]
+    rows = []
+    for o in seeded_runs:
+        robots = o.seeds["points"][0]["robots"]
+        disturbed = is_disturbed(o.plan.settings)
+        for index, name, m in _robots(o):
+            sx, sy = robots[name]["mse_x"], robots[name]["mse_y"]
+            rows.append([f"`{o.plan.name}`, seeds 1..{n}", f"{_role(index)} ({name})",
+                         number(sx["mean"]),
+                         interval(sx["ci95"]), number(sy["mean"]), interval(sy["ci95"]),
+                         str(sx["n"]), _e(m.mse_x), _e(m.mse_y),
+                         *_paper_cells(o.plan.name, name, disturbed)])
+    lines += _table(["scenario", "robot", "mean MSE e_x", "95 % interval e_x", "mean MSE e_y",
+                     "95 % interval e_y", "n", "graph e_x", "graph e_y", "paper e_x",
+                     "paper e_y"], rows)
+    for o in seeded_runs:
+        name = o.plan.name
+        lines += ["", f"`{name}`: the sweep's files are `seeds/{name}/` (runs.csv: a row per "
+                      "seed and robot; summary.json; summary.md: mean, std, interval, min, max, "
+                      "n); alone:", "", "```sh", seed_command(o.plan, options), "```", "",
+                  f"![{name}: MSE over the seeds](seeds/{name}/boxplot.png)"]
+    return lines
 
 
 def _targets_summary(outcomes: Sequence[Outcome]) -> list[str]:
@@ -791,6 +885,8 @@ def render_report(outcomes: Sequence[Outcome], options: Options, version: str) -
         lines += ["", f"The settled columns are the MSEs {window} (RobotMetrics.mse_x_settled, "
                       "mse_y_settled; '-' when the run is shorter); the targets apply to the "
                       "whole-run MSEs, as in the paper."]
+    if any(o.seeds is not None for o in outcomes):
+        lines += ["", *_seeds_section(main, options)]
     if outcomes:
         lines += ["", "## Effort and smoothness per robot and scenario", ""]
         lines += _effort_section(main + push + n_robot + other)[:-1]
@@ -860,6 +956,8 @@ def reproduce(
         from .launcher.launch import launch as run_launch
 
     out = Path(os.path.abspath(options.out))
+    if options.seeds is not None and options.seeds < 1:
+        raise ReproduceError(f"--seeds {options.seeds}: must be at least 1")
     names = select_scenarios(options.scenarios)
     plans = [plan_scenario(name, options.duration) for name in names]
     check_out(out)
@@ -924,7 +1022,12 @@ def reproduce(
             missing = [f for f in FIGURES if not (figures / f).is_file()]
             if missing:
                 raise ReproduceError(f"{plan.name}: plot wrote no {', '.join(missing)}")
-            outcomes.append(Outcome(plan, metrics, messages, digest, push))
+            seeds = None
+            if seeded(plan, options):
+                _say(show, f"{label}: {options.seeds} noise seeds on the offline core")
+                seeds = run_seeds(plan, options, work / "seeds" / plan.name,
+                                  staging / "seeds" / plan.name)
+            outcomes.append(Outcome(plan, metrics, messages, digest, push, seeds))
         report = render_report(outcomes, options, version)
         with open(staging / "REPORT.md", "w", encoding="utf-8", newline="\n") as f:
             f.write(report)

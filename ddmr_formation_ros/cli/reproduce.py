@@ -32,6 +32,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         composed=args.composed,
         scenarios=None if args.scenarios is None else _scenario_list(args.scenarios),
         show_progress=not args.quiet,
+        seeds=args.seeds,
     )
     try:
         code = reproduce(options)
@@ -68,5 +69,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenarios", metavar="A,B,...",
                    help=f"only these scenarios (default: {', '.join(MAIN_SCENARIOS)} and the "
                    "optional ones shipped)")
+    p.add_argument("--seeds", type=int, metavar="N",
+                   help="also run circle_disturbed and eight_disturbed over the noise seeds "
+                   "1..N on the offline core (the sweep machinery, not N graph runs): the "
+                   "report gains every robot's mean MSE and its 95 %% interval")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_reproduce)

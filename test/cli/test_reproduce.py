@@ -1,8 +1,9 @@
 """``ddmr-formation reproduce`` as a user runs it (subprocesses through the real ROS graph).
 
-Two quick runs (1 s of sim time, two scenarios, composed) into two directories write the same
-bytes: REPORT.md, every PNG and the bags; the report has a row per robot and scenario and the
-paper's figures; a third run replaces an earlier output. Bad input (an --out that exists and
+Two quick runs (1 s of sim time, two scenarios, composed, 3 noise seeds) into two directories
+write the same bytes: REPORT.md, every PNG, the bags and the seed sweep's files; the report has
+a row per robot and scenario and the paper's figures, and the disturbed scenario's mean and
+interval over the seeds; a third run replaces an earlier output. Bad input (an --out that exists and
 holds something else, an unknown scenario) ends with one line on stderr and exit status 2
 before anything runs, and leaves nothing behind. PNG normalisation and the output-directory
 rules are also checked without a run.
@@ -27,7 +28,10 @@ CLI = str(Path(sys.executable).with_name("ddmr-formation"))
 SCENARIOS = ("circle", "eight_disturbed")
 FIGURES = ("paths.png", "tracking_errors.png", "wheel_speeds.png", "torques.png",
            "formation.png")
-QUICK = ("--duration", "1", "--scenarios", ",".join(SCENARIOS), "--composed")
+SEEDS = 3
+QUICK = ("--duration", "1", "--scenarios", ",".join(SCENARIOS), "--composed", "--seeds",
+         str(SEEDS))
+SEED_FILES = ("runs.csv", "summary.json", "summary.md", "boxplot.png")
 
 
 def run_cli(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
@@ -75,8 +79,10 @@ def test_two_runs_write_the_same_bytes(two_runs: tuple[Path, Path]) -> None:
     assert expected <= set(files), sorted(expected - set(files))
     for s in SCENARIOS:
         assert f"bags/{s}/metadata.yaml" in files and f"bags/{s}/{s}_0.mcap" in files
+    seeds = [f for f in files if f.startswith("seeds/")]  # the disturbed scenario only
+    assert seeds == [f"seeds/eight_disturbed/{f}" for f in sorted(SEED_FILES)], seeds
     pngs = [f for f in files if f.endswith(".png")]
-    assert len(pngs) == len(SCENARIOS) * len(FIGURES)
+    assert len(pngs) == len(SCENARIOS) * len(FIGURES) + 1
     for name in files:  # REPORT.md, every PNG, and the (canonical) bags
         assert filecmp.cmp(first / name, second / name, shallow=False), name
     for png in pngs:
@@ -114,10 +120,39 @@ def test_report_has_every_row_and_no_run_specific_text(two_runs: tuple[Path, Pat
     for paper in ("4.5152e-10", "3.3945e-10", "1.0e-05", "1.1e-05", "4.5e-10", "1.0e-06"):
         assert paper in report, paper
     assert "ddmr-formation reproduce --out <out> --duration 1.0 --composed" in report
+    assert f"--seeds {SEEDS}" in report
     assert "| `scenario.duration` | `1.0` | `188.5` | --duration |" in report
     assert "`noise.seed` = 1" in report
     for leak in (str(first), str(first.parent), os.uname().nodename, "real time", "KiB"):
         assert leak not in report, leak
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
+def test_report_gives_the_disturbed_mse_over_the_seeds(two_runs: tuple[Path, Path]) -> None:
+    first, _ = two_runs
+    report = (first / "REPORT.md").read_text(encoding="utf-8")
+    section = report.split(f"## Over {SEEDS} noise seeds", 1)[1].split("\n## ", 1)[0]
+    assert "offline core" in section and f"not {SEEDS} graph runs" in section
+    assert ("ddmr-formation sweep --scenario eight_disturbed --seeds 3 --duration 1.0 --out "
+            "<out>/seeds/eight_disturbed") in section
+    assert "](seeds/eight_disturbed/boxplot.png)" in section
+    assert "`circle`" not in section  # undisturbed: no seeds
+    rows = [line for line in section.splitlines()
+            if line.startswith(f"| `eight_disturbed`, seeds 1..{SEEDS} |")]
+    assert [r.split("|")[2].strip() for r in rows] == ["R_L (robot1)", "R_F1 (robot2)",
+                                                       "R_F2 (robot3)"]
+    csv_rows = (first / "seeds" / "eight_disturbed" / "runs.csv").read_text().splitlines()
+    head = csv_rows[0].split(",")
+    assert len(csv_rows) == 1 + SEEDS * 3
+    for k, row in enumerate(rows):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        mean_x, low, high = float(cells[2]), *map(float, cells[3].strip("[]").split(", "))
+        assert low <= mean_x <= high and cells[6] == str(SEEDS)
+        seed1 = dict(zip(head, csv_rows[1 + k].split(","), strict=True))  # the file's seed
+        assert seed1["seed"] == "1" and f"{float(seed1['mse_x']):.4e}" == cells[7]
+        assert f"{float(seed1['mse_y']):.4e}" == cells[8]  # the graph gives the same numbers
+    assert "1.0e-05 (worst)" in rows[2]
 
 
 @pytest.mark.slow
@@ -130,7 +165,8 @@ def test_bags_describe_themselves_without_run_specific_paths(two_runs: tuple[Pat
         assert custom["scenario.name"] == s
         assert custom["noise.seed"] == "1"
         assert custom["command"] == ("ddmr-formation reproduce --out <out> --duration 1.0 "
-                                     f"--composed --scenarios {','.join(SCENARIOS)}")
+                                     f"--composed --scenarios {','.join(SCENARIOS)} "
+                                     f"--seeds {SEEDS}")
         assert "duration: 1.0" in custom["parameters"]
         for value in custom.values():
             assert str(first) not in value and str(first.parent) not in value
@@ -170,6 +206,12 @@ def test_unknown_scenario_is_refused(tmp_path: Path) -> None:
     proc = run_cli("reproduce", "--out", str(out), "--duration", "1",
                    "--scenarios", "circle,square")
     assert_one_line_error(proc, "'square'", "circle_disturbed")
+    assert not any(tmp_path.iterdir())
+
+
+def test_bad_seeds_are_refused(tmp_path: Path) -> None:
+    proc = run_cli("reproduce", "--out", str(tmp_path / "r"), *QUICK, "--seeds", "0")
+    assert_one_line_error(proc, "--seeds 0")
     assert not any(tmp_path.iterdir())
 
 
