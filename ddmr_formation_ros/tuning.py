@@ -16,6 +16,17 @@ and the graph run:
 ``ddmr-formation tune --out DIR`` writes DIR/tuning.csv (a row per gain set) and
 DIR/tuning.png (disturbed MSE against torque-change RMS, the trade-off, with the delay-stable
 sets marked); the README's tuning section is made from them.
+
+What a sweep covers: the eight_disturbed columns are figures of ``ddmr-formation sweep``
+(:mod:`ddmr_formation_ros.sweep`, which runs :func:`closed_loop` per seed and grid point), so
+``sweep --scenario eight_disturbed --duration 30 --grid controller.outer_gain=K1,K2 --grid
+controller.kp=... --grid controller.kd=... --grid estimator.type=ekf,none --seeds N`` gives
+them per robot over N seeds (a scalar outer gain K is broadcast to [K, K]; seed 1 is this
+study's run: the worst over robots of mse_x and mse_y, torque_change_rms and
+yaw_rate_error_std are mse_ekf, torque_change_ekf, yaw_rate_std_ekf, bit for bit, and the
+``_raw`` columns with estimator.type none). ``undisturbed`` and ``delay_stable`` are not:
+they need a one-period delay, a model error and the undisturbed sample scaling, which the
+sweep's runs do not take, so this study keeps its own loop.
 """
 
 from __future__ import annotations
