@@ -56,7 +56,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .analysis import PushFigures
 from .core.metrics import EFFORT_COLUMNS, SMOOTH_AFTER, Metrics, RobotMetrics, format_value
@@ -69,6 +69,9 @@ from .scenarios import (
     PUSH_SCENARIOS,
 )
 from .settings import SPECS, Settings, check_type, config_dir, load_settings
+
+if TYPE_CHECKING:
+    from .sweep import SweepPlan
 
 __all__ = [
     "MAIN_SCENARIOS",
@@ -246,7 +249,7 @@ def seeded(plan: Plan, options: Options) -> bool:
             and is_disturbed(plan.settings))
 
 
-def seed_plan(plan: Plan, options: Options) -> Any:
+def seed_plan(plan: Plan, options: Options) -> SweepPlan:
     """The sweep.SweepPlan of a scenario's seeds 1..N, with the graph run's parameters."""
     from .sweep import DURATION, SweepPlan
 
