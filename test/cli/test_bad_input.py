@@ -8,6 +8,7 @@ not created (or, when it existed empty, still empty).
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import subprocess
 import sys
@@ -221,8 +222,12 @@ def test_metrics_on_a_bag_with_its_metadata_removed(tmp_path: Path, existing_bag
     copy = tmp_path / "bag"
     copy.mkdir()
     (copy / "bag_0.mcap").write_bytes((existing_bag / "bag_0.mcap").read_bytes())
-    line = assert_one_line_error(run_cli("metrics", str(copy)), "metadata.yaml", "bag_0.mcap")
-    assert "reindex" in line
+    # As rosbag2 does, a directory without metadata.yaml is read from its MCAP files.
+    got = run_cli("metrics", str(copy), "--json")
+    want = run_cli("metrics", str(existing_bag), "--json")
+    assert got.returncode == want.returncode == 0, got.stderr
+    assert json.loads(got.stdout) == json.loads(want.stdout)
+    assert not (copy / "metadata.yaml").exists()  # read only, nothing written
 
 
 def test_metrics_on_a_missing_path(tmp_path: Path) -> None:

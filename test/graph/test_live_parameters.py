@@ -155,7 +155,9 @@ def test_lockstep_change_takes_effect_at_a_step_boundary(tmp_path: Path) -> None
     first that differs is robot1's torque command of step k (the controller's next step ran
     the new gain), and the change is in /parameter_events, logged at a step up to k + 1."""
     bag = tmp_path / "run"
-    with launch_graph(tmp_path, "circle", "--duration", "4") as (proc, cfg):
+    # Paced at real time (same bytes as unpaced): an unpaced run may end before the client
+    # has found the controller's parameter services.
+    with launch_graph(tmp_path, "circle", "--duration", "4", "--pace", "1") as (proc, cfg):
         wait_progress(proc, bag / LOGS / "formation_planner_node.log", 1.0)
         with _client(CONTROLLER) as (node, client):
             ok, reason = _set(node, client, "controller.realtime.kd", 60.0)

@@ -242,10 +242,14 @@ def test_ground_truth_equals_the_bag(outcome):
         recorded = {stamp_of(bytes(raw)): bytes(raw)
                     for topic, _, _, raw in b.raw_messages() if topic == GT}
     now = time.time_ns()
-    # A volatile topic's first sample can reach the view before the recorder's subscription is
-    # matched (or the other way round): a few stamps at the edges may be in one only.
-    common = [(stamp_of(p), p) for _, _, p, _ in got if stamp_of(p) in recorded]
-    assert len(common) >= len(got) - 3, f"{len(got) - len(common)} stamps not in the bag"
+    # In real time the plants publish from their start, before the recorder's subscription is
+    # matched: the view sees stamps before the bag's first. Within the bag's span, a volatile
+    # sample can still reach one reader and not yet the other at the edges: a few at most.
+    first, last = min(recorded), max(recorded)
+    inside = [p for _, _, p, _ in got if first <= stamp_of(p) <= last]
+    common = [(stamp_of(p), p) for p in inside if stamp_of(p) in recorded]
+    assert len(inside) > 100, f"only {len(inside)} of {len(got)} within the bag's span"
+    assert len(common) >= len(inside) - 3, f"{len(inside) - len(common)} stamps not in the bag"
     for stamp, payload in common:
         assert recorded[stamp] == payload, stamp
     for _, log_time, _, _ in got:
@@ -274,7 +278,7 @@ def test_bad_clients_leave_the_others_unharmed(outcome):
 
 def test_standalone_view_adds_topics_that_appear_later(outcome):
     got = [m for m in outcome.early.messages if m[0] == GT]
-    assert len(got) > 100
+    assert len(got) > 100, (len(got), GT in outcome.early.by_topic, outcome.early.subscribed)
 
 
 def test_not_reachable_from_outside(outcome):
