@@ -353,12 +353,10 @@ COMPARED: tuple[tuple[str, str], ...] = (
 
 
 def ratio(a: float | None, b: float | None) -> float | None:
-    """b / a, the second run against the first: None when either is missing or not finite,
-    or a is 0 while b is not (1.0 when both are 0)."""
-    if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)):
+    """b / a, the second run against the first: None (shown as '-', null in JSON) when either
+    is missing or not finite, or a is 0 (0/0 says nothing either)."""
+    if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or a == 0.0:
         return None
-    if a == 0.0:
-        return 1.0 if b == 0.0 else None
     return b / a
 
 

@@ -145,3 +145,42 @@ def test_play_plan_skips_service_events_unless_named(tmp_path: Path) -> None:
         assert any("service events not played" in w for w in plan.warnings)
         named = make_plan(bag, PlayOptions(bag=str(path), topics=(corpus.SERVICE_TOPIC,)))
         assert [(t.source, t.count) for t in named.topics] == [(corpus.SERVICE_TOPIC, 10)]
+
+
+def test_plot(items: list[corpus.Item], digests: dict[str, str], tmp_path: Path) -> None:
+    """plot: none of the corpus bags has a robot, so every one is refused in one line (what is
+    wrong, reindex only where it helps), and nothing is written."""
+    for item in items:
+        out = tmp_path / f"plot-{item.name}"
+        outcome = corpus.run_cli(["plot", str(item.path), "--out", str(out)])
+        assert not outcome.traceback, (item.name, outcome.traceback)
+        line = _one_line_error(outcome, item.name)
+        if item.readable:
+            assert "robot" in line, line
+        else:
+            assert ("reindex" in line) == (item.recoverable is not None), line
+        assert not out.exists() or not any(out.iterdir()), item.name
+        assert corpus.sha256(item.path) == digests[item.name], item.name
+
+
+def test_play_plan(items: list[corpus.Item], digests: dict[str, str]) -> None:
+    """play's plan and message stream (no DDS needed): every readable bag plays all its topic
+    messages (service events only when named); an unreadable one is a BagError naming it."""
+    from ddmr_formation_ros.bag.errors import BagError
+    from ddmr_formation_ros.bag.player import PlayOptions, make_plan
+    from ddmr_formation_ros.bag.reader import open_bag
+
+    for item in items:
+        try:
+            with open_bag(item.path) as bag:
+                plan = make_plan(bag, PlayOptions(bag=str(item.path)))
+                played = sum(1 for _ in plan.messages(bag))
+        except BagError as err:
+            assert not item.readable, (item.name, err)
+            assert item.path.name in str(err), (item.name, err)
+            continue
+        assert item.readable, item.name
+        # raw bytes are played: topics the tools cannot decode are played too
+        assert {t.source: t.count for t in plan.topics} == item.counts, item.name
+        assert played == sum(item.counts.values()), item.name
+        assert corpus.sha256(item.path) == digests[item.name], item.name

@@ -130,3 +130,12 @@ def test_wrap_angle() -> None:
     assert w[3] == pytest.approx(-math.pi / 2)
     assert w[4] == pytest.approx(math.pi / 2)
     assert wrap_angle(np.array([0.3]))[0] == pytest.approx(0.3, abs=1e-15)
+
+
+def test_ratio_of_zero_to_zero_says_nothing() -> None:
+    from ddmr_formation_ros.core.metrics import ratio
+
+    assert ratio(0.0, 0.0) is None  # printed '-' by --compare, null in its JSON
+    assert ratio(0.0, 1.0) is None
+    assert ratio(2.0, 1.0) == 0.5
+    assert ratio(None, 1.0) is None and ratio(1.0, float("nan")) is None
