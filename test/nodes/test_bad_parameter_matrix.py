@@ -253,16 +253,6 @@ NODE_CASES = [
 ]
 
 
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx, args=[])
-    try:
-        yield ctx
-    finally:
-        rclpy.shutdown(context=ctx)
-
-
 def _node(cls, ctx: Context, overrides: dict[str, Any], namespace: str = "/robot1"):
     return cls(context=ctx, namespace=namespace, use_global_arguments=False, enable_rosout=False,
                parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])

@@ -10,7 +10,6 @@ import math
 from typing import Any
 
 import pytest
-import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
@@ -18,16 +17,6 @@ from ddmr_formation_ros.nodes.ctc_controller_node import CtcControllerNode
 from ddmr_formation_ros.nodes.formation_planner_node import FormationPlannerNode
 from ddmr_formation_ros.nodes.plant_node import PlantNode
 from ddmr_formation_ros.settings import PARAMETERS, SPECS, settings_from_values
-
-
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx, args=[])
-    try:
-        yield ctx
-    finally:
-        rclpy.shutdown(context=ctx)
 
 
 def _node(cls, ctx: Context, **overrides: Any):
