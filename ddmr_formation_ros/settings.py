@@ -352,16 +352,18 @@ class Settings:
         )
         return RobotUnit(plant, MeasurementNoise(self.noise, self.robot_index(robot), self.robot))
 
-    def controller(self, robot: str) -> Controller:
+    def controller(self, robot: str, model: RobotParams | None = None) -> Controller:
         """The controller of one robot (it knows the robot's model, never the friction).
 
         In leader_follower mode every robot but the leader (the first) gets a
         LeaderFollowerController with its offset from the leader, o_i - o_leader (m).
+        ``model``: the robot parameters the controller believes in, when not the true ones
+        (a model-error study).
         """
         i = self.robot_index(robot)
         estimator = None if self.estimator is None else PoseEstimator(self.robot, self.estimator)
         ctc = CtcController(
-            self.robot, self.gains, self.scenario.control_period, self.max_wheel_torque,
+            model or self.robot, self.gains, self.scenario.control_period, self.max_wheel_torque,
             estimator,
         )
         if self.controller_mode != "leader_follower" or i == 0:

@@ -40,13 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.control import ControllerGains, CtcController
-from .core.estimator import PoseEstimator
+from .core.control import ControllerGains
 from .core.metrics import RobotMetrics, robot_metrics
 from .core.robot import wheel_speeds
 from .core.stepper import RobotUnit, TeamStepper
 from .progress import Progress
 from .settings import Settings, load_settings
+from .wire import WireError, WireLink
 
 FULL_SAMPLES = {"circle": 18851, "eight": 12571}
 """Samples of the full circle (188.5 s) and eight (125.7 s) at 0.01 s."""
@@ -116,7 +116,8 @@ def closed_loop(
     gains: instead of the scenario's; delay: every torque one period late; model_scale: the
     body mass and inertia the controllers believe in, times this (the plants keep the true
     ones); estimator: False to control on the measured pose even when the scenario is noisy.
-    A run that diverges stops after its first non-finite torque.
+    A run that diverges stops after its first non-finite torque, or before its first state
+    that is not finite (which no message can carry).
     """
     period = settings.scenario.control_period
     model = dataclasses.replace(
@@ -126,16 +127,18 @@ def closed_loop(
     units = [settings.robot_unit(r) for r in settings.robots]
     if delay:
         units = [_LateUnit(u) for u in units]
-    est = settings.estimator if estimator else None
-    controllers = [
-        CtcController(model, gains or settings.gains, period, settings.max_wheel_torque,
-                      None if est is None else PoseEstimator(settings.robot, est))
-        for _ in settings.robots
-    ]
+    team = dataclasses.replace(settings, gains=gains or settings.gains,
+                               estimator=settings.estimator if estimator else None)
+    controllers = [team.controller(r, model) for r in settings.robots]
+    # The message round trip of simulate and the graph, so a run here equals theirs.
     stepper = TeamStepper(units, settings.virtual_structure(), controllers, period,
-                          settings.scenario.steps)
+                          settings.scenario.steps, WireLink())
     rows = []
-    for step in stepper:
+    while stepper.k <= stepper.steps:
+        try:
+            step = stepper.step()
+        except WireError:  # a diverged state no message can carry: the run ends here
+            break
         row = []
         for s, ref, cmd in zip(step.robots, step.references, step.commands, strict=True):
             gt = s.ground_truth

@@ -160,3 +160,19 @@ def test_default_gains_tolerate_model_error_without_delay(model_scale: float) ->
     err = closed_loop(settings, model_scale=model_scale).error
     assert all(math.isfinite(v) for v in err.ravel())
     assert err[:, -100:].max() < 1e-6  # m, over the last second
+
+
+@pytest.mark.parametrize("scenario", ["eight_disturbed", "circle_push_sbc"])
+def test_closed_loop_equals_simulate(scenario: str, tmp_path) -> None:
+    """The study's and the sweep's runs are simulate's (and so the graph's), leader-follower
+    mode included: the same per-robot metrics to the last bit."""
+    from ddmr_formation_ros.analysis import metrics_from_bag
+    from ddmr_formation_ros.simulate import simulate
+
+    settings, _ = load_settings(scenario, overrides={"scenario.duration": 3.0})
+    ours = team_metrics(settings)
+    theirs = metrics_from_bag(simulate(settings, tmp_path / "bag", show_progress=False))
+    for m, name in zip(ours, settings.robots, strict=True):
+        other = theirs.robots[name]
+        assert (m.mse_x, m.mse_y, m.max_abs_error, m.torque_rms) == (
+            other.mse_x, other.mse_y, other.max_abs_error, other.torque_rms), name
