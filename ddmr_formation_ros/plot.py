@@ -58,6 +58,7 @@ if TYPE_CHECKING:
 
 from . import wire
 from .bag.errors import BagError
+from .bag.metadata import METADATA_FILE
 from .bag.reader import RobotRun, open_bag, read_run
 from .core.metrics import wrap_angle
 from .provenance import read_custom_data
@@ -200,7 +201,7 @@ def _scenario_name(path: Path, custom: dict[str, str]) -> str:
             return custom[key].strip()
     if path.is_dir():
         return path.resolve().name
-    if (path.parent / "metadata.yaml").is_file():
+    if (path.parent / METADATA_FILE).is_file():
         return path.parent.resolve().name
     return path.stem
 

@@ -332,35 +332,46 @@ def stop_message(stamp: int) -> tuple[str, bytes]:
     return TORQUE_CMD, wire.encode_torque_command(stamp, 0.0, 0.0)
 
 
-class _NoDuration(NamedTuple):
-    """An unspecified QoS duration (0 ns: the middleware's default, reported infinite)."""
+class QosDuration(NamedTuple):
+    """A QoS duration as rosbag2 writes it: whole seconds and nanoseconds."""
 
-    nanoseconds: int = 0
+    sec: int
+    nsec: int
 
 
-_UNSPECIFIED = _NoDuration()
+INFINITE = QosDuration(9223372036, 854775807)
+"""RMW_DURATION_INFINITE as rosbag2 writes it (also what an unspecified duration reports)."""
+
 
 @dataclass(frozen=True, slots=True)
 class QosSpec:
-    """A QoS profile without rclpy: the policies by rosbag2's lower-case names.
+    """A QoS profile without rclpy, the one form of QoS in the package: the policies by
+    rosbag2's lower-case names (``keep_last``, ``reliable``, ``transient_local``, ...).
 
-    Offers what :func:`ddmr_formation_ros.bag.writer.qos_yaml` reads (durations unspecified,
-    liveliness the system default), so ``simulate`` writes the same offered_qos_profiles as
-    the graph; :func:`ros_profile` turns it into an rclpy ``QoSProfile`` for the nodes.
+    Defaults as ``rclpy.qos.QoSProfile(depth=...)``: keep last, reliable, volatile,
+    liveliness and durations the system's. The graph's topics (:data:`LOCKSTEP`, ...), the
+    profiles a bag records (:mod:`ddmr_formation_ros.bag.qos` reads and writes rosbag2's
+    ``offered_qos_profiles``) and what the player offers are all QosSpec; :func:`ros_profile`
+    turns one into an rclpy ``QoSProfile`` for the nodes.
+
+    Attributes:
+        depth: queue depth for keep_last (messages).
+        deadline, lifespan, liveliness_lease_duration: {sec, nsec}; :data:`INFINITE` when
+            unspecified.
     """
 
-    history: str
     depth: int
-    reliability: str
-    durability: str
+    history: str = "keep_last"
+    reliability: str = "reliable"
+    durability: str = "volatile"
     liveliness: str = "system_default"
-    deadline: _NoDuration = _UNSPECIFIED
-    lifespan: _NoDuration = _UNSPECIFIED
-    liveliness_lease_duration: _NoDuration = _UNSPECIFIED
+    deadline: QosDuration = INFINITE
+    lifespan: QosDuration = INFINITE
+    liveliness_lease_duration: QosDuration = INFINITE
     avoid_ros_namespace_conventions: bool = False
 
 
-LOCKSTEP = QosSpec("keep_last", 10000, "reliable", "volatile")
+LOCKSTEP = QosSpec(depth=10000)
 """Every topic of the graph: reliable, volatile, keep last 10000.
 
 Reliable, so no step is ever lost; volatile, so a late joiner never gets old steps. For the
@@ -375,7 +386,7 @@ RECORDER_DEPTH = 10000
 absorb the bursts it takes while it writes (same depth as the publishers keep)."""
 
 
-REALTIME_INPUT = QosSpec("keep_last", 1, "best_effort", "volatile")
+REALTIME_INPUT = QosSpec(depth=1, reliability="best_effort")
 """What a node subscribes its inputs with in real time: best effort, keep last 1.
 
 Real time acts on the latest value: a lost sample is not worth waiting for. A reliable reader
@@ -385,7 +396,7 @@ of the same reliable publisher gets the next sample as soon as it arrives. The p
 reliable, so the recorder (a reliable reader) still records every message."""
 
 
-TF_STATIC = QosSpec("keep_last", 1, "reliable", "transient_local")
+TF_STATIC = QosSpec(depth=1, durability="transient_local")
 """/tf_static, as tf2's static broadcaster offers it: reliable, transient local, keep last 1:
 published once, every late joiner (RViz, the recorder) still gets it."""
 

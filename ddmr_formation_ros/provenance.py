@@ -149,15 +149,10 @@ def check_custom_data(data: Mapping[Any, Any], what: str = "custom_data") -> dic
 def read_custom_data(path: str | Path) -> dict[str, str]:
     """The ``custom_data`` of the bag at ``path`` (its directory, or a file in it) as strings;
     {} when there is none or metadata.yaml cannot be read."""
-    import yaml
+    from .bag.metadata import previous_metadata
 
     path = Path(path)
-    meta = path / "metadata.yaml" if path.is_dir() else path.parent / "metadata.yaml"
-    try:
-        doc = yaml.safe_load(meta.read_text(encoding="utf-8"))
-        custom = doc["rosbag2_bagfile_information"].get("custom_data") or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
-        return {}
+    custom = previous_metadata(path if path.is_dir() else path.parent).get("custom_data") or {}
     if not isinstance(custom, dict):
         return {}
     return {str(k): str(v) for k, v in custom.items() if v is not None}

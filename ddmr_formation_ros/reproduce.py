@@ -353,8 +353,6 @@ def canonical_bag(src: Path, dst: Path, custom: Mapping[str, str] | None = None
         BagError: ``src`` cannot be read or ``dst`` written.
         ReproduceError: the messages do not come in log-time order.
     """
-    import yaml
-
     from .bag.player import offered_qos_profiles
     from .bag.reader import open_bag
     from .bag.writer import BagWriter
@@ -365,9 +363,7 @@ def canonical_bag(src: Path, dst: Path, custom: Mapping[str, str] | None = None
     with open_bag(src) as bag, BagWriter(dst, custom_data=custom) as out:
         handles = {}
         for topic, msgtype in sorted(bag.topics.items()):
-            qos = profiles.get(topic)
-            handles[topic] = out.add_topic(topic, msgtype,
-                                           yaml.safe_dump(list(qos)) if qos else None)
+            handles[topic] = out.add_topic(topic, msgtype, profiles.get(topic))
         group: list[tuple[str, bytes]] = []
         group_time: int | None = None
 

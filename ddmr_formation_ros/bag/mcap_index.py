@@ -25,6 +25,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ddmr_formation_ros.bag.mcap_format import (
+    MESSAGE_HEAD,
+    MESSAGE_INDEX_ENTRY,
+    MESSAGE_INDEX_HEAD,
+    RECORD_HEAD,
+    Opcode,
+    chunk_records_start,
+)
+
 if TYPE_CHECKING:
     from mcap.summary import Summary
 
@@ -32,13 +41,14 @@ __all__ = [
     "ChannelPayloads", "IndexUnusable", "gather", "read_at", "read_channels", "same_bytes",
 ]
 
-_OP_CHUNK = 0x06
-_OP_MESSAGE = 0x05
-_OP_MESSAGE_INDEX = 0x07
-_MESSAGE_HEAD = 1 + 8 + 2 + 4 + 8 + 8
-"""Bytes of a Message record before its data: opcode, length, channel, sequence, 2 times."""
-_INDEX_HEAD = 1 + 8 + 2 + 4
-"""Bytes of a MessageIndex record before its entries: opcode, length, channel, entries size."""
+_MESSAGE_HEAD = MESSAGE_HEAD.size
+_INDEX_HEAD = MESSAGE_INDEX_HEAD.size
+_ENTRY = MESSAGE_INDEX_ENTRY.size
+_LENGTH_AT = struct.calcsize("<B")
+"""Offset of a record's length after its start (the opcode comes first)."""
+_RECORD_HEAD = RECORD_HEAD.size
+_CHANNEL_AT = _RECORD_HEAD
+"""Offset of the channel id in a Message or MessageIndex record."""
 
 
 class IndexUnusable(Exception):
@@ -177,9 +187,9 @@ def _locate(path: Path, summary: Summary, channels: dict[int, str], file_buf: ND
     }
     for chunk in chunks:
         head = chunk.chunk_start_offset
-        records_start = head + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression.encode()) + 8
+        records_start = chunk_records_start(head, chunk.compression)
         records_end = records_start + chunk.compressed_size
-        if records_end > total or file_buf[head] != _OP_CHUNK:
+        if records_end > total or file_buf[head] != Opcode.CHUNK:
             raise IndexUnusable(f"{path}: chunk at {head} is not where the index says")
         if compressed:
             raw = file_buf[records_start:records_end]
@@ -200,10 +210,10 @@ def _locate(path: Path, summary: Summary, channels: dict[int, str], file_buf: ND
             at = chunk.message_index_offsets.get(cid)
             if at is None:
                 continue
-            if at + _INDEX_HEAD > total or file_buf[at] != _OP_MESSAGE_INDEX:
+            if at + _INDEX_HEAD > total or file_buf[at] != Opcode.MESSAGE_INDEX:
                 raise IndexUnusable(f"{path}: message index at {at} is missing")
-            length = int(file_buf[at + 11:at + 15].view("<u4")[0])
-            if at + _INDEX_HEAD + length > total or length % 16:
+            _, _, _, length = MESSAGE_INDEX_HEAD.unpack_from(file_buf, at)
+            if at + _INDEX_HEAD + length > total or length % _ENTRY:
                 raise IndexUnusable(f"{path}: message index at {at} is truncated")
             entries = file_buf[at + _INDEX_HEAD:at + _INDEX_HEAD + length].view("<u8")
             entries = entries.reshape(-1, 2)
@@ -224,13 +234,13 @@ def _locate(path: Path, summary: Summary, channels: dict[int, str], file_buf: ND
             if at.min() < 0 or (at + _MESSAGE_HEAD > ends).any():
                 raise IndexUnusable(f"{path}: message offset outside its chunk")
             ops = buffer[at]
-            lengths = read_at(buffer, at + 1, "<u8")[:, 0].astype(np.int64)
-            ids = read_at(buffer, at + 9, "<u2")[:, 0]
-            if (ops != _OP_MESSAGE).any() or (ids != cid).any() or (
-                lengths < _MESSAGE_HEAD - 9
-            ).any() or (at + 9 + lengths > ends).any():
+            lengths = read_at(buffer, at + _LENGTH_AT, "<u8")[:, 0].astype(np.int64)
+            ids = read_at(buffer, at + _CHANNEL_AT, "<u2")[:, 0]
+            if (ops != Opcode.MESSAGE).any() or (ids != cid).any() or (
+                lengths < _MESSAGE_HEAD - _RECORD_HEAD
+            ).any() or (at + _RECORD_HEAD + lengths > ends).any():
                 raise IndexUnusable(f"{path}: message index of {topic} is wrong")
-            size = lengths - (_MESSAGE_HEAD - 9)
+            size = lengths - (_MESSAGE_HEAD - _RECORD_HEAD)
         else:
             size = _EMPTY
         by_topic.setdefault(topic, []).append((log_time, at + _MESSAGE_HEAD, size))

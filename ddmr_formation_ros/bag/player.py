@@ -30,10 +30,11 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-import yaml
-
 from ddmr_formation_ros.bag.errors import BagError
+from ddmr_formation_ros.bag.metadata import previous_metadata, topic_entries
+from ddmr_formation_ros.bag.qos import parse_profiles
 from ddmr_formation_ros.bag.reader import Bag
+from ddmr_formation_ros.protocol import QosSpec
 
 __all__ = [
     "DEFAULT_CLOCK_HZ",
@@ -253,75 +254,42 @@ def parse_remaps(items: tuple[str, ...] | list[str]) -> dict[str, str]:
 # ----------------------------------------------------------------------------------------- QoS
 
 
-@dataclass(frozen=True)
-class QosSpec:
-    """The QoS a player's publisher offers, by rosbag2's policy names.
-
-    Attributes:
-        reliability: ``reliable`` or ``best_effort``.
-        durability: ``volatile`` or ``transient_local``.
-        history: ``keep_last`` or ``keep_all``.
-        depth: queue depth for keep_last (messages).
-    """
-
-    reliability: str = "reliable"
-    durability: str = "volatile"
-    history: str = "keep_last"
-    depth: int = 1000
-
-
-FALLBACK_QOS = QosSpec()
+FALLBACK_QOS = QosSpec(depth=1000)
 """When the bag records no usable offered profile: reliable, volatile, keep last 1000."""
 
 _RELIABILITY = {"reliable", "best_effort"}
 _DURABILITY = {"volatile", "transient_local"}
 
 
-def _policy(profile: Mapping[str, Any], key: str) -> str:
-    value = profile.get(key)
-    if isinstance(value, int) and not isinstance(value, bool):  # rosbag2 < v9 wrote enums
-        names = {
-            "reliability": {1: "reliable", 2: "best_effort"},
-            "durability": {1: "transient_local", 2: "volatile"},
-            "history": {1: "keep_last", 2: "keep_all"},
-        }[key]
-        return names.get(value, "")
-    return str(value or "").lower()
-
-
-def choose_qos(profiles: list[Mapping[str, Any]]) -> QosSpec:
+def choose_qos(profiles: list[QosSpec]) -> QosSpec:
     """The QoS to publish a topic with, from the profiles its recorded publishers offered.
 
     Reliability and durability are taken when every profile agrees on a known value
     (``system_default`` and mixed offers fall back); keep_all when any publisher kept all,
     else keep_last with the largest recorded depth (1000 when none is positive).
     """
-    profiles = [p for p in profiles if isinstance(p, Mapping)]
     if not profiles:
         return FALLBACK_QOS
-    rel = {_policy(p, "reliability") for p in profiles}
-    dur = {_policy(p, "durability") for p in profiles}
-    hist = {_policy(p, "history") for p in profiles}
-    depths = [d for p in profiles if isinstance(d := p.get("depth"), int) and d > 0]
+    rel = {p.reliability for p in profiles}
+    dur = {p.durability for p in profiles}
+    depths = [d for p in profiles if isinstance(d := p.depth, int) and d > 0]
     return QosSpec(
         reliability=rel.pop() if len(rel) == 1 and rel <= _RELIABILITY else "reliable",
         durability=dur.pop() if len(dur) == 1 and dur <= _DURABILITY else "volatile",
-        history="keep_all" if "keep_all" in hist else "keep_last",
+        history="keep_all" if any(p.history == "keep_all" for p in profiles) else "keep_last",
         depth=max(depths) if depths else FALLBACK_QOS.depth,
     )
 
 
-def _profile_list(value: Any) -> list[Mapping[str, Any]]:
-    """offered_qos_profiles as a list: v9 writes a YAML sequence, older versions a string."""
-    if isinstance(value, str):
-        try:
-            value = yaml.safe_load(value) if value.strip() else []
-        except yaml.YAMLError:
-            return []
-    return [p for p in value if isinstance(p, Mapping)] if isinstance(value, list) else []
+def _recorded(topic: str, value: Any) -> list[QosSpec]:
+    """A topic's recorded offered_qos_profiles; none when they do not read."""
+    try:
+        return parse_profiles(topic, value)
+    except BagError:
+        return []
 
 
-def offered_qos_profiles(path: str | Path) -> dict[str, list[Mapping[str, Any]]]:
+def offered_qos_profiles(path: str | Path) -> dict[str, list[QosSpec]]:
     """topic -> offered QoS profiles recorded in the bag ({} when it records none).
 
     A bag directory: metadata.yaml's ``offered_qos_profiles``; a single ``.mcap`` file: the
@@ -329,22 +297,19 @@ def offered_qos_profiles(path: str | Path) -> dict[str, list[Mapping[str, Any]]]
     player then falls back, see FALLBACK_QOS); :func:`open_bag` reports broken bags.
     """
     path = Path(path)
-    out: dict[str, list[Mapping[str, Any]]] = {}
+    out: dict[str, list[QosSpec]] = {}
+    if path.is_dir():
+        for entry in topic_entries(previous_metadata(path)):
+            out[entry.name] = _recorded(entry.name, entry.metadata.get("offered_qos_profiles"))
+        return out
     with suppress(Exception):
-        if path.is_dir():
-            doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
-            info = doc["rosbag2_bagfile_information"]
-            for entry in info.get("topics_with_message_count") or []:
-                meta = entry["topic_metadata"]
-                out[meta["name"]] = _profile_list(meta.get("offered_qos_profiles"))
-        else:
-            from mcap.reader import make_reader
+        from mcap.reader import make_reader
 
-            with path.open("rb") as stream:
-                summary = make_reader(stream).get_summary()
-            for channel in summary.channels.values() if summary else ():
-                profiles = _profile_list(channel.metadata.get("offered_qos_profiles", ""))
-                out.setdefault(channel.topic, []).extend(profiles)
+        with path.open("rb") as stream:
+            summary = make_reader(stream).get_summary()
+        for channel in summary.channels.values() if summary else ():
+            profiles = _recorded(channel.topic, channel.metadata.get("offered_qos_profiles"))
+            out.setdefault(channel.topic, []).extend(profiles)
     return out
 
 

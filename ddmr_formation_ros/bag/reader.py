@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from ddmr_formation_ros import wire
 from ddmr_formation_ros.bag.errors import BagError
+from ddmr_formation_ros.bag.metadata import topic_entries
 from ddmr_formation_ros.bag.source import (
     REINDEX_HINT,
     ChannelInfo,
@@ -91,11 +92,9 @@ def _tolerant_deserializer(store: Typestore) -> Any:
 def _claimed_counts(info: dict[str, Any] | None) -> dict[str, int]:
     """Topic -> message count as metadata.yaml lists them ({} without metadata)."""
     out: dict[str, int] = {}
-    for entry in (info or {}).get("topics_with_message_count") or []:
-        topic = entry.get("topic_metadata") or {} if isinstance(entry, dict) else {}
-        name, count = topic.get("name"), entry.get("message_count")
-        if isinstance(name, str) and isinstance(count, int):
-            out[name] = out.get(name, 0) + count
+    for entry in topic_entries(info):
+        if entry.message_count is not None:
+            out[entry.name] = out.get(entry.name, 0) + entry.message_count
     return out
 
 

@@ -24,34 +24,29 @@ import itertools
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from io import BytesIO
 from pathlib import Path
 
 import yaml
 from mcap.exceptions import McapError
-from mcap.records import Channel as McapChannel
-from mcap.records import Chunk, Header, Message, Schema
+from mcap.records import Channel, Chunk, Header, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
-from rosbags.rosbag2.metadata import dump_qos_v9
-from rosbags.rosbag2.storage_mcap import Channel, write_string
 
 from ddmr_formation_ros.bag.errors import BagError
-from ddmr_formation_ros.bag.source import MAGIC as _MAGIC
+from ddmr_formation_ros.bag.mcap_format import CHUNK_HEAD, MAGIC, RECORD_HEAD, McapFile, Opcode
+from ddmr_formation_ros.bag.metadata import (
+    dump_yaml,
+    previous_metadata,
+    topic_entries,
+    write_metadata,
+)
+from ddmr_formation_ros.bag.qos import parse_profiles, profile_entries
 from ddmr_formation_ros.bag.source import file_order as _file_order
 from ddmr_formation_ros.bag.source import is_complete as _is_complete
 from ddmr_formation_ros.bag.source import scan_file
-from ddmr_formation_ros.bag.writer import (
-    BAG_VERSION,
-    DEFAULT_CHUNK_SIZE,
-    McapFile,
-    _dump_yaml,
-    _parse_qos,
-    dump_metadata,
-)
+from ddmr_formation_ros.bag.writer import BAG_VERSION, DEFAULT_CHUNK_SIZE
 
 __all__ = ["FileResult", "ReindexResult", "reindex"]
 
-_OP_CHUNK = 0x06
 _MAX_TIME = 2**63 - 1
 
 
@@ -151,19 +146,10 @@ def _data_files(bag: Path) -> list[Path]:
         if size == 0:
             raise BagError(f"{path}: MCAP file is empty (nothing to recover)")
         with path.open("rb") as f:
-            head = f.read(len(_MAGIC))
-        if head != _MAGIC:
+            head = f.read(len(MAGIC))
+        if head != MAGIC:
             raise BagError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
     return files
-
-
-def _metadata_bytes(items: dict[str, str]) -> bytes:
-    """Serialize a channel's metadata map as MCAP does (in its order)."""
-    out = BytesIO()
-    for key, value in items.items():
-        write_string(out, key)
-        write_string(out, value)
-    return out.getvalue()
 
 
 def _complete_summary(path: Path) -> FileResult | None:
@@ -191,17 +177,17 @@ def _complete_summary(path: Path) -> FileResult | None:
         start_ns=scan.start_ns,
         end_ns=scan.end_ns,
         channels=channels,
-        bag_metadata=_dump_yaml(scan.metadata) if scan.metadata else None,
+        bag_metadata=dump_yaml(scan.metadata) if scan.metadata else None,
     )
 
 
 def _complete_prefix(f: io.BufferedReader, size: int) -> int:
     """Offset just past the last top-level record that lies wholly in the file (from 8)."""
-    offset = len(_MAGIC)
-    while offset + 9 <= size:
-        f.seek(offset + 1)
-        length = int.from_bytes(f.read(8), "little")
-        end = offset + 9 + length
+    offset = len(MAGIC)
+    while offset + RECORD_HEAD.size <= size:
+        f.seek(offset)
+        _, length = RECORD_HEAD.unpack(f.read(RECORD_HEAD.size))
+        end = offset + RECORD_HEAD.size + length
         if end > size:
             break
         offset = end
@@ -262,18 +248,19 @@ def _partial_chunk(f: io.BufferedReader, end: int, size: int) -> Iterator[object
     """The whole records of an uncompressed chunk cut short at the end of the file (the chunk
     being written when the recorder stopped), starting at offset ``end``; none otherwise."""
     f.seek(end)
-    head = f.read(9 + 8 + 8 + 8 + 4 + 4)
-    if len(head) < 41 or head[0] != _OP_CHUNK:
+    head = f.read(CHUNK_HEAD.size)
+    if len(head) < CHUNK_HEAD.size:
         return
-    if int.from_bytes(head[37:41], "little"):  # compressed: a partial stream does not decode
+    opcode, *_, name_length = CHUNK_HEAD.unpack(head)
+    if opcode != Opcode.CHUNK or name_length:  # compressed: a partial stream does not decode
         return
     records_length = f.read(8)
     if len(records_length) < 8:
         return
     data = f.read(min(int.from_bytes(records_length, "little"), size - end))
     whole = 0
-    while whole + 9 <= len(data):
-        record_end = whole + 9 + int.from_bytes(data[whole + 1:whole + 9], "little")
+    while whole + RECORD_HEAD.size <= len(data):
+        record_end = whole + RECORD_HEAD.size + RECORD_HEAD.unpack_from(data, whole)[1]
         if record_end > len(data):
             break
         whole = record_end
@@ -317,7 +304,7 @@ def _recover(path: Path, tmp: Path) -> FileResult:
                     out = McapFile(tmp, compression, DEFAULT_CHUNK_SIZE, library)
                 if isinstance(record, Schema):
                     schemas.setdefault(record.id, record)
-                elif isinstance(record, McapChannel):
+                elif isinstance(record, Channel):
                     if record.id in channels:
                         continue  # repeated in a later chunk or the summary
                     schema = schemas.get(record.schema_id)
@@ -335,10 +322,8 @@ def _recover(path: Path, tmp: Path) -> FileResult:
                     channels[record.id] = _Channel(
                         record.topic, schema.name, record.message_encoding, metadata
                     )
-                    out.add_channel(
-                        Channel(record.id, schema.name, record.topic, record.message_encoding,
-                                _metadata_bytes(metadata))
-                    )
+                    out.add_channel(record.id, schema.name, record.topic, record.message_encoding,
+                                    metadata)
                 elif isinstance(record, Message) and record.channel_id in channels:
                     out.write_message(record.channel_id, record.log_time, record.publish_time,
                                       record.sequence, record.data)
@@ -350,7 +335,7 @@ def _recover(path: Path, tmp: Path) -> FileResult:
             problem = f"{problem}; stopped early: {err}"
         except BaseException:
             if out is not None:
-                out.bio.close()
+                out.abort()
             tmp.unlink(missing_ok=True)
             raise
     if out is None:
@@ -370,31 +355,20 @@ def _recover(path: Path, tmp: Path) -> FileResult:
 
 def _first_chunk_compression(f: io.BufferedReader, end: int) -> str:
     """``zstd`` if the file's first chunk is compressed, else ``none`` (lz4 becomes zstd)."""
-    offset = len(_MAGIC)
-    while offset + 9 <= end:
+    offset = len(MAGIC)
+    while offset + RECORD_HEAD.size <= end:
         f.seek(offset)
-        opcode = f.read(1)[0]
-        length = int.from_bytes(f.read(8), "little")
-        if opcode == 0x06:
-            f.seek(offset + 9 + 8 + 8 + 8 + 4)
-            name_length = int.from_bytes(f.read(4), "little")
+        opcode, length = RECORD_HEAD.unpack(f.read(RECORD_HEAD.size))
+        if opcode == Opcode.CHUNK:
+            f.seek(offset)
+            *_, name_length = CHUNK_HEAD.unpack(f.read(CHUNK_HEAD.size))
             name = f.read(name_length).decode("utf-8", "replace")
             return "zstd" if name else "none"
-        offset += 9 + length
+        offset += RECORD_HEAD.size + length
     return "none"
 
 
 # ---------------------------------------------------------------------------- metadata
-
-
-def _previous_metadata(bag: Path) -> dict[str, object]:
-    """The old metadata.yaml's ``rosbag2_bagfile_information``, or {} (missing, unreadable)."""
-    try:
-        document = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return {}
-    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
-    return info if isinstance(info, dict) else {}
 
 
 def _embedded_metadata(files: list[FileResult]) -> dict[str, object]:
@@ -410,17 +384,6 @@ def _embedded_metadata(files: list[FileResult]) -> dict[str, object]:
     return {}
 
 
-def _recorded_topics(previous: dict[str, object]) -> dict[str, dict[str, object]]:
-    """Topic name -> its ``topic_metadata`` in the previous metadata.yaml."""
-    out: dict[str, dict[str, object]] = {}
-    entries = previous.get("topics_with_message_count")
-    for entry in entries if isinstance(entries, list) else []:
-        topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
-        if isinstance(topic, dict) and isinstance(topic.get("name"), str):
-            out[str(topic["name"])] = topic
-    return out
-
-
 def _topic_entries(files: list[FileResult], previous: dict[str, object] | None = None
                    ) -> list[dict[str, object]]:
     """``topics_with_message_count`` in order of first appearance, counts over every file.
@@ -428,7 +391,7 @@ def _topic_entries(files: list[FileResult], previous: dict[str, object] | None =
     QoS and type hash come from the channel metadata; where a channel has none, from the
     previous metadata.yaml (what the bag recorded is kept, nothing is invented).
     """
-    recorded = _recorded_topics(previous or {})
+    recorded = {e.name: e.metadata for e in topic_entries(previous)}
     topics: dict[str, dict[str, object]] = {}
     counts: dict[str, int] = {}
     for result in files:
@@ -437,8 +400,8 @@ def _topic_entries(files: list[FileResult], previous: dict[str, object] | None =
             if channel.topic in topics:
                 continue
             try:
-                qos = dump_qos_v9(
-                    _parse_qos(channel.topic, channel.metadata.get("offered_qos_profiles"))
+                qos = profile_entries(
+                    parse_profiles(channel.topic, channel.metadata.get("offered_qos_profiles"))
                 )
             except BagError:
                 qos = []
@@ -536,28 +499,25 @@ def reindex(bag: str | os.PathLike[str], backup: bool = True) -> ReindexResult:
             if result is None:
                 result = _recover(data_file, _tmp_name(data_file))
             results.append(result)
-        metadata = _bag_metadata(results, _previous_metadata(path), _embedded_metadata(results))
-        text = _dump_yaml(metadata).rstrip("\n")
+        metadata = _bag_metadata(results, previous_metadata(path), _embedded_metadata(results))
+        text = dump_yaml(metadata).rstrip("\n")
         for result in results:
             writer = result.writer
             if writer is None:
                 continue
             data_file = path / result.name
-            writer.serialized_metadata = text
-            writer.close()
+            writer.close(text)
             result.writer = None
             if backup:
                 result.backup = _backup_name(data_file)
                 os.link(data_file, result.backup)
             os.replace(_tmp_name(data_file), data_file)  # atomic: old or new, never half
-        meta_tmp = path / "metadata.yaml.reindex-tmp"
-        meta_tmp.write_text(dump_metadata(metadata), encoding="utf-8")
-        meta_tmp.replace(path / "metadata.yaml")
+        write_metadata(path, metadata, "metadata.yaml.reindex-tmp")
     except OSError as err:
         raise BagError(f"{path}: cannot write the reindexed bag: {err}") from None
     finally:
         for result in results:
             if result.writer is not None:  # not finished: leave the original as it was
-                result.writer.bio.close()
+                result.writer.abort()
                 _tmp_name(path / result.name).unlink(missing_ok=True)
     return ReindexResult(path, results, metadata)

@@ -24,7 +24,10 @@ from typing import Any
 
 import yaml
 
-from ddmr_formation_ros.bag.errors import BagError
+from ddmr_formation_ros.bag.errors import BagError, first_line
+from ddmr_formation_ros.bag.mcap_format import FOOTER_SIZE as _FOOTER
+from ddmr_formation_ros.bag.mcap_format import MAGIC, Opcode
+from ddmr_formation_ros.bag.metadata import load_metadata
 
 __all__ = [
     "MAGIC", "REINDEX_HINT", "ChannelInfo", "FileScan", "bag_files", "decoder_for",
@@ -32,13 +35,8 @@ __all__ = [
     "service_name",
 ]
 
-MAGIC = b"\x89MCAP0\r\n"
 REINDEX_HINT = "`ddmr-formation reindex` may recover it"
-SUPPORTED_VERSIONS = range(1, 10)
-"""rosbag2 metadata versions read here (Jazzy reads 1 to 9)."""
 _SERVICE_SUFFIX = "/_service_event"
-_FOOTER = 1 + 8 + 8 + 8 + 4
-"""Bytes of the Footer record: opcode, length, summary start, summary offset start, crc."""
 
 
 def is_service_event(topic: str, msgtype: str) -> bool:
@@ -51,41 +49,7 @@ def service_name(topic: str, msgtype: str) -> tuple[str, str]:
     return topic[: -len(_SERVICE_SUFFIX)], msgtype[: -len("_Event")]
 
 
-def first_line(err: BaseException) -> str:
-    """An exception's first line of text (its type's name if it has none)."""
-    return (str(err).splitlines() or [type(err).__name__])[0]
-
-
 # ------------------------------------------------------------------------------ metadata
-
-
-def load_metadata(path: Path) -> dict[str, Any] | None:
-    """``rosbag2_bagfile_information`` of bag directory ``path``; None without metadata.yaml.
-
-    Raises:
-        BagError: unreadable metadata, an unsupported version, storage other than MCAP.
-    """
-    meta_path = path / "metadata.yaml"
-    if not meta_path.is_file():
-        return None
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-    try:
-        document = yaml.load(meta_path.read_text(encoding="utf-8"), Loader=loader)
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise BagError(f"{meta_path}: unreadable metadata ({first_line(err)})") from None
-    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
-    if not isinstance(info, dict):
-        raise BagError(f"{meta_path}: not rosbag2 metadata (no rosbag2_bagfile_information)")
-    version = info.get("version")
-    if not isinstance(version, int) or version not in SUPPORTED_VERSIONS:
-        raise BagError(
-            f"{meta_path}: unsupported rosbag2 metadata version {version!r} "
-            f"(supported {SUPPORTED_VERSIONS.start}..{SUPPORTED_VERSIONS.stop - 1})"
-        )
-    storage = info.get("storage_identifier")
-    if storage != "mcap":
-        raise BagError(f"{meta_path}: storage {storage!r} is not mcap (only MCAP bags are read)")
-    return info
 
 
 def file_order(path: Path) -> tuple[int, int, str]:
@@ -204,7 +168,7 @@ def is_complete(path: Path) -> bool:
     with path.open("rb") as f:
         f.seek(-(len(MAGIC) + _FOOTER), io.SEEK_END)
         tail = f.read()
-    return tail[0] == 0x02 and tail[-len(MAGIC):] == MAGIC
+    return tail[0] == Opcode.FOOTER and tail[-len(MAGIC):] == MAGIC
 
 
 def _check_head(path: Path) -> None:

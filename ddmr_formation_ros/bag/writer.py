@@ -1,7 +1,8 @@
 """Write rosbag2 MCAP bags as ``ros2 bag record -s mcap`` does on ROS 2 Jazzy.
 
-The MCAP container is written by rosbags (``rosbags.rosbag2.Writer``, version 9, MCAP
-storage). What rosbags 0.11 writes differently from Jazzy's rosbag2 is fixed here:
+The MCAP container is written as rosbags 0.11 writes it (version 9, MCAP storage), by
+:class:`~.mcap_format.McapFile` with the mcap library's records. What rosbags 0.11 writes
+differently from Jazzy's rosbag2 is fixed here:
 
 =========================  =================================  ==================================
 item                       rosbags 0.11                       Jazzy rosbag2 (what we write)
@@ -49,41 +50,19 @@ from __future__ import annotations
 
 import os
 import re
-import struct
 import sys
-from collections import defaultdict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import suppress
 from functools import cache
-from importlib.metadata import version as _package_version
-from io import BytesIO
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Protocol
 
-import yaml
-from rosbags.interfaces import Connection, Qos
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
-from rosbags.rosbag2.storage_mcap import (
-    Channel,
-    McapWriter,
-    PendingChunk,
-    Schema,
-    write_channel,
-    write_record,
-    write_schema,
-    write_string,
-)
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Typestore
-
+from ddmr_formation_ros.bag import _rosbags
 from ddmr_formation_ros.bag.errors import BagError
-
-if sys.version_info >= (3, 14):
-    from compression import zstd
-else:  # the zstd module rosbags uses (a dependency of rosbags)
-    from backports import zstd
+from ddmr_formation_ros.bag.mcap_format import McapFile
+from ddmr_formation_ros.bag.metadata import dump_metadata, dump_yaml, write_metadata
+from ddmr_formation_ros.bag.qos import parse_profiles, profile_entries, profiles_text, qos_yaml
+from ddmr_formation_ros.protocol import QosSpec
 
 ROS_DISTRO = "jazzy"
 """Distribution recorded in the bag metadata."""
@@ -117,12 +96,6 @@ __all__ = [
 
 
 # ----------------------------------------------------------------------- types and definitions
-
-
-@cache
-def _typestore() -> Typestore:
-    """Return the rosbags type store of ROS 2 Jazzy (built once)."""
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 _MSG_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
@@ -215,7 +188,7 @@ def message_definition(msgtype: str) -> str:
     except (FileNotFoundError, OSError):
         pass
     try:
-        text, _ = _typestore().generate_msgdef(msgtype, ros_version=2)
+        text = _rosbags.msgdef_text(msgtype)
     except Exception as err:
         raise BagError(f"unknown message type {msgtype!r}: {err}") from None
     return text
@@ -229,151 +202,12 @@ def type_hash(msgtype: str) -> str:
         BagError: ``msgtype`` is unknown.
     """
     try:
-        return _typestore().hash_rihs01(msgtype)
+        return _rosbags.rihs01(msgtype)
     except Exception as err:
         raise BagError(f"unknown message type {msgtype!r}: {err}") from None
 
 
-# ------------------------------------------------------------------------------------- QoS
-
-
-class _Duration(Protocol):
-    """What rclpy's Duration offers."""
-
-    nanoseconds: int
-
-
-class QoSLike(Protocol):
-    """The part of ``rclpy.qos.QoSProfile`` that :func:`qos_yaml` reads."""
-
-    history: Any
-    depth: int
-    reliability: Any
-    durability: Any
-    deadline: _Duration
-    lifespan: _Duration
-    liveliness: Any
-    liveliness_lease_duration: _Duration
-    avoid_ros_namespace_conventions: bool
-
-
-_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE as rosbag2 writes it
-
-_SYSTEM_DEFAULTS = {
-    "history": "keep_last",
-    "reliability": "reliable",
-    "durability": "volatile",
-    "liveliness": "automatic",
-}
-"""What a DDS writer uses, and the graph reports, for a ``system_default`` policy."""
-
-
-def _duration(value: _Duration) -> dict[str, int]:
-    """Return a QoS duration as rosbag2's {sec, nsec}; unspecified (0) is reported infinite."""
-    ns = int(value.nanoseconds)
-    if ns <= 0 or ns >= 9223372036854775807:
-        return dict(_INFINITE)
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
-def _policy(kind: str, policy: Any) -> str:
-    """Return rosbag2's lower-case name of an rclpy QoS policy (``keep_last``, ``reliable``)."""
-    name = str(getattr(policy, "name", policy)).lower()
-    return _SYSTEM_DEFAULTS[kind] if name == "system_default" else name
-
-
-def qos_yaml(*profiles: QoSLike) -> str:
-    """Return the ``offered_qos_profiles`` YAML string of rclpy QoS profiles, as Jazzy writes it.
-
-    Policies by name (``keep_last``, ``reliable``, ``volatile``, ``automatic``, ...), durations
-    as {sec, nsec}, keys in rosbag2's order. ``system_default`` policies and unspecified (zero)
-    durations are written as the graph reports the publisher: keep_last, reliable, volatile,
-    automatic, infinite. Without profiles: ``'[]'``.
-    """
-    items = [
-        {
-            "history": _policy("history", p.history),
-            "depth": int(p.depth),
-            "reliability": _policy("reliability", p.reliability),
-            "durability": _policy("durability", p.durability),
-            "deadline": _duration(p.deadline),
-            "lifespan": _duration(p.lifespan),
-            "liveliness": _policy("liveliness", p.liveliness),
-            "liveliness_lease_duration": _duration(p.liveliness_lease_duration),
-            "avoid_ros_namespace_conventions": bool(p.avoid_ros_namespace_conventions),
-        }
-        for p in profiles
-    ]
-    return _dump_yaml(items).strip()
-
-
-def _parse_qos(topic: str, text: str | None) -> list[Qos]:
-    """Parse an ``offered_qos_profiles`` YAML string (v8 numbers or v9 names) into Qos.
-
-    Raises:
-        BagError: the string is not a list of QoS profiles.
-    """
-    if text is None or not text.strip():
-        return []
-    try:
-        loaded = yaml.safe_load(text)
-        if loaded is None:
-            return []
-        if not isinstance(loaded, list):
-            raise TypeError("not a YAML list")
-        return parse_qos(loaded)
-    except Exception as err:
-        raise BagError(
-            f"{topic}: offered_qos_profiles is not a list of QoS profiles "
-            f"({type(err).__name__}: {err})"
-        ) from None
-
-
-def _qos_text(qos: list[Qos]) -> str:
-    """Return the channel's ``offered_qos_profiles`` string (serialize_rclcpp_qos_vector)."""
-    return _dump_yaml(dump_qos_v9(qos)).strip()
-
-
-# ------------------------------------------------------------------------------------- YAML
-
-
-class _RosbagDumper(yaml.SafeDumper):
-    """PyYAML dumper that looks like yaml-cpp: indented sequences, ``~`` for null."""
-
-    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
-        """Indent block sequences under their key, as yaml-cpp does."""
-        super().increase_indent(flow, False)
-
-
-_RosbagDumper.add_representer(
-    type(None), lambda dumper, _: dumper.represent_scalar("tag:yaml.org,2002:null", "~")
-)
-
-
-def _dump_yaml(data: object) -> str:
-    """Dump ``data`` in insertion order, block style, yaml-cpp-like."""
-    return yaml.dump(
-        data,
-        Dumper=_RosbagDumper,
-        sort_keys=False,
-        default_flow_style=False,
-        allow_unicode=True,
-        width=1 << 20,
-    )
-
-
-# -------------------------------------------------------------------- rosbags, Jazzy-adjusted
-
-
-_MESSAGE_RECORD = struct.Struct("<BQHIQQ").pack
-"""MCAP Message record head: opcode, length, channel id, sequence, log time, publish time."""
-
-_MAGIC = b"\x89MCAP0\r\n"
-
-
-def dump_metadata(info: Mapping[str, object]) -> str:
-    """Return the text of metadata.yaml for the ``rosbag2_bagfile_information`` map ``info``."""
-    return _dump_yaml({"rosbag2_bagfile_information": dict(info)})
+# -------------------------------------------------------------------------------- options
 
 
 def check_options(
@@ -416,148 +250,7 @@ def check_options(
                        f"got {compression!r}")
 
 
-class McapFile(McapWriter):
-    """One MCAP data file as rosbags writes it (profile ``ros2``, chunked, indexed, summary).
-
-    rosbags' ``McapWriter`` with: the file name chosen by the caller, a chunk size option
-    (bytes of uncompressed chunk content), zstd or no chunk compression, a flush after every
-    chunk (so a killed process leaves only complete chunks behind), and Jazzy's channel
-    metadata. Also used by ``reindex`` to rewrite a recovered file record by record.
-    """
-
-    serialized_metadata: str | None = None
-    """Set before close: the ``rosbag2`` metadata record's text (rosbag2's serialized metadata)."""
-
-    def __init__(
-        self,
-        file: Path,
-        compression: str = "none",
-        chunk_size: int = DEFAULT_CHUNK_SIZE,
-        library: str | None = None,
-    ) -> None:
-        """Create ``file`` (must not exist) and write the MCAP magic and header.
-
-        Args:
-            file: the ``.mcap`` file to create.
-            compression: ``none`` or ``zstd`` (per chunk).
-            chunk_size: close a chunk once its uncompressed content holds this many bytes.
-            library: the header's library string (default ``rosbags-<version>``, as rosbags).
-
-        Raises:
-            OSError: the file exists or cannot be created.
-        """
-        self.path = file
-        self.bio = file.open("xb")
-        self.bio.write(_MAGIC)
-        header = BytesIO()
-        write_string(header, "ros2")
-        write_string(header, library or f"rosbags-{_package_version('rosbags')}")
-        write_record(self.bio, 0x01, header)
-        self.bio.flush()  # a file killed before its first chunk still starts as MCAP
-        self.schemas: list[Schema] = []
-        self.channels: list[Channel] = []
-        self.chunks: list[BytesIO] = []
-        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
-        if compression == "zstd":
-            self.compression = "zstd"
-            self.compressor = zstd.compress
-        else:
-            self.compression = ""
-            self.compressor = bytes
-        self.message_start_time = 2**63 - 1
-        self.message_end_time = 0
-        self.channel_stats: dict[int, int] = {}
-        self.chunk_size = chunk_size
-        self.file_size = self.bio.tell()
-        """Bytes written to the file so far (header and closed chunks), as rosbag2 counts."""
-
-    # ---------------------------------------------------------------- schemas and channels
-
-    def add_schema(self, name: str, encoding: str, data: str) -> None:
-        """Add a schema (id = its position + 1) into the pending chunk."""
-        schema = Schema(len(self.schemas) + 1, name, encoding, data)
-        self.schemas.append(schema)
-        write_schema(self.chunk.bio, schema)
-
-    def add_channel(self, channel: Channel) -> None:
-        """Add a channel (its schema, by type name, added before) into the pending chunk."""
-        self.channels.append(channel)
-        self.channel_stats[channel.id] = 0
-        write_channel(self.chunk.bio, channel, self.schemas)
-
-    def add_connection(self, connection: Connection, offered_qos_profiles: str = "") -> None:
-        """Add the channel with ``offered_qos_profiles`` and ``topic_type_hash`` metadata."""
-        del offered_qos_profiles  # rosbags' text has sorted keys; write rosbag2's order
-        ext = connection.ext
-        qos = list(getattr(ext, "offered_qos_profiles", []))
-        metadata = BytesIO()
-        write_string(metadata, "offered_qos_profiles")
-        write_string(metadata, _qos_text(qos))
-        write_string(metadata, "topic_type_hash")
-        write_string(metadata, connection.digest)
-        self.add_channel(
-            Channel(
-                connection.id,
-                connection.msgtype,
-                connection.topic,
-                getattr(ext, "serialization_format", "cdr"),
-                metadata.getvalue(),
-            )
-        )
-
-    # ------------------------------------------------------------------------- messages
-
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Append one Message record (log time ``timestamp`` int ns) to the pending chunk.
-
-        The same bytes as rosbags writes (sequence 0, publish time = log time); rosbags builds
-        each record through a BytesIO and five int.to_bytes calls, one struct.pack does the
-        same in a fraction of the time.
-        """
-        self.write_message(connection.id, timestamp, timestamp, 0, data)
-
-    def write_message(
-        self,
-        channel_id: int,
-        log_time: int,
-        publish_time: int,
-        sequence: int,
-        data: bytes | memoryview,
-    ) -> None:
-        """Append one Message record (times in int ns) to the pending chunk."""
-        chunk = self.chunk
-        if log_time < chunk.message_start_time:
-            chunk.message_start_time = log_time
-        if log_time > chunk.message_end_time:
-            chunk.message_end_time = log_time
-        if log_time < self.message_start_time:
-            self.message_start_time = log_time
-        if log_time > self.message_end_time:
-            self.message_end_time = log_time
-        self.channel_stats[channel_id] += 1
-        bio = chunk.bio
-        offset = bio.tell()
-        chunk.msgs[channel_id].append((log_time, offset))
-        bio.write(
-            _MESSAGE_RECORD(0x05, 22 + len(data), channel_id, sequence, log_time, publish_time)
-        )
-        bio.write(data)
-        if offset + 31 + len(data) >= self.chunk_size:
-            self.close_chunk()
-
-    def close_chunk(self) -> None:
-        """Write the pending chunk and its message indexes, then flush them to the OS."""
-        super().close_chunk()
-        self.bio.flush()
-        self.file_size = self.bio.tell()
-
-    def close(self, version: int = BAG_VERSION, metadata: str = "") -> None:
-        """Finish the file; the metadata record gets Jazzy's text; empty files get start 0."""
-        if not any(self.channel_stats.values()):
-            self.message_start_time = 0
-            self.chunk.message_start_time = 0
-        text = self.serialized_metadata if self.serialized_metadata is not None else metadata
-        super().close(version, text)
+# --------------------------------------------------------------------- the files of a bag
 
 
 def _file_name(path: Path, index: int) -> Path:
@@ -587,8 +280,19 @@ class _FileInfo:
         }
 
 
-class _JazzyWriter(Writer):
-    """rosbags' rosbag2 writer with Jazzy's files and metadata.yaml, split as rosbag2 splits."""
+class _Topic:
+    """A topic of the bag: its channel id (position + 1), type, hash and offered QoS."""
+
+    __slots__ = ("digest", "id", "msgdef", "msgtype", "qos", "topic")
+
+    def __init__(self, cid: int, topic: str, msgtype: str, msgdef: str, digest: str,
+                 qos: list[QosSpec]) -> None:
+        self.id, self.topic, self.msgtype = cid, topic, msgtype
+        self.msgdef, self.digest, self.qos = msgdef, digest, qos
+
+
+class _Bag:
+    """The data files and metadata of a bag as Jazzy writes them, split as rosbag2 splits."""
 
     def __init__(
         self,
@@ -601,46 +305,74 @@ class _JazzyWriter(Writer):
     ) -> None:
         """Prepare the bag ``path`` (created by :meth:`open` unless ``exists``: an empty
         directory that BagWriter checked); options as :class:`BagWriter`."""
-        # rosbags refuses an existing directory; check_target has made that decision already.
-        super().__init__(path / "metadata.yaml" if exists else path, version=BAG_VERSION,
-                         storage_plugin=StoragePlugin.MCAP)
-        self.path, self.metapath = path, path / "metadata.yaml"
-        self.exists = exists
+        self.path, self.exists = path, exists
         self.max_bag_size = max_bag_size
         self.max_bag_duration_ns = max_bag_duration_ns
         self.chunk_size = chunk_size
         self.chunk_compression = compression
         self._split_check = bool(max_bag_size or max_bag_duration_ns)
         self.files: list[_FileInfo] = []
+        self.topics: list[_Topic] = []
+        self.counts: dict[int, int] = {}
+        self.custom_data: dict[str, str] = {}
+        self.min_timestamp = 2**63 - 1
+        self.max_timestamp = -(2**63)
+        self.storage: McapFile | None = None
 
     def open(self) -> None:
         """Create the directory (unless it was found empty) and the first data file
         ``<dir>/<dir>_0.mcap``.
 
         Raises:
-            WriterError: the directory exists (and was not found empty before).
-            OSError: it cannot be created.
+            OSError: the directory exists (and was not found empty before), or it cannot be
+                created.
         """
         try:
             self.path.mkdir(mode=0o755, parents=True, exist_ok=self.exists)
         except FileExistsError:
-            raise WriterError(f"{self.path} exists already, not overwriting.") from None
-        storage = McapFile(_file_name(self.path, 0), self.chunk_compression, self.chunk_size)
-        self.storage = storage
-        self.files = [_FileInfo(storage.path.name)]
+            raise FileExistsError(f"{self.path} exists already, not overwriting.") from None
+        self.storage = McapFile(_file_name(self.path, 0), self.chunk_compression,
+                                self.chunk_size)
+        self.files = [_FileInfo(self.storage.path.name)]
 
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Write one message; the caller (BagWriter) guarantees ``connection`` is this bag's.
+    def add_topic(self, topic: str, msgtype: str, msgdef: str, digest: str,
+                  qos: list[QosSpec]) -> int:
+        """Add ``topic`` (its schema first, unless its type has one); return its channel id."""
+        storage = self.storage
+        assert storage is not None
+        entry = _Topic(len(self.topics) + 1, topic, msgtype, msgdef, digest, qos)
+        if all(t.msgtype != msgtype for t in self.topics):
+            self._add_schema(storage, entry)
+        self.topics.append(entry)
+        self.counts[entry.id] = 0
+        self._add_channel(storage, entry)
+        return entry.id
 
-        rosbags' version also looks the connection up in a list on every call.
-        """
+    @staticmethod
+    def _add_schema(storage: McapFile, topic: _Topic) -> None:
+        """The schema of ``topic``'s type (``ros2idl`` for an IDL text, else ``ros2msg``)."""
+        idl = topic.msgdef.startswith("=" * 80 + "\nIDL: ")
+        storage.add_schema(topic.msgtype, "ros2idl" if idl else "ros2msg", topic.msgdef)
+
+    @staticmethod
+    def _add_channel(storage: McapFile, topic: _Topic) -> None:
+        """The channel of ``topic``, with Jazzy's ``offered_qos_profiles`` and
+        ``topic_type_hash`` metadata."""
+        storage.add_channel(topic.id, topic.msgtype, topic.topic, "cdr", {
+            "offered_qos_profiles": profiles_text(topic.qos),
+            "topic_type_hash": topic.digest,
+        })
+
+    def write(self, cid: int, timestamp: int, data: bytes | memoryview) -> None:
+        """Write one message on channel ``cid`` (the caller guarantees it is this bag's),
+        with sequence 0 and publish time = log time, as rosbags writes it."""
         info = self.files[-1]
         if self._split_check and info.count and self._should_split(info, timestamp):
             info = self._split()
         storage = self.storage
         assert storage is not None
-        storage.write(connection, timestamp, data)
-        self.counts[connection.id] += 1
+        storage.write_message(cid, timestamp, timestamp, 0, data)
+        self.counts[cid] += 1
         info.count += 1
         if timestamp < info.start:
             info.start = timestamp
@@ -654,7 +386,7 @@ class _JazzyWriter(Writer):
     def _should_split(self, info: _FileInfo, timestamp: int) -> bool:
         """rosbag2's should_split_bagfile: size reached, or duration exceeded."""
         storage = self.storage
-        assert isinstance(storage, McapFile)
+        assert storage is not None
         if self.max_bag_size and storage.file_size >= self.max_bag_size:
             return True
         return bool(self.max_bag_duration_ns) and timestamp - info.start > self.max_bag_duration_ns
@@ -662,16 +394,18 @@ class _JazzyWriter(Writer):
     def _split(self) -> _FileInfo:
         """Finish the current file and continue in the next, with every schema and channel."""
         storage = self.storage
-        assert isinstance(storage, McapFile)
-        storage.serialized_metadata = _dump_yaml(self._metadata()).rstrip("\n")
-        storage.close()
+        assert storage is not None
+        storage.close(self._serialized_metadata())
         nxt = McapFile(
             _file_name(self.path, len(self.files)), self.chunk_compression, self.chunk_size
         )
-        for schema in storage.schemas:
-            nxt.add_schema(schema.name, schema.encoding, schema.data)
-        for channel in storage.channels:
-            nxt.add_channel(channel)
+        seen: set[str] = set()
+        for topic in self.topics:
+            if topic.msgtype not in seen:
+                seen.add(topic.msgtype)
+                self._add_schema(nxt, topic)
+        for topic in self.topics:
+            self._add_channel(nxt, topic)
         self.storage = nxt
         info = _FileInfo(nxt.path.name)
         self.files.append(info)
@@ -682,14 +416,13 @@ class _JazzyWriter(Writer):
         """The data files written so far, in order."""
         return [self.path / f.name for f in self.files]
 
-    def _metadata(self, file_name: str | None = None) -> dict[str, object]:
-        """Return the bag metadata as rosbag2's YAML encoder orders it (BagMetadata)."""
-        del file_name  # every file is listed
+    def _metadata(self) -> dict[str, object]:
+        """The bag metadata as rosbag2's YAML encoder orders it (BagMetadata)."""
         count = sum(self.counts.values())
         start = self.min_timestamp if count else 2**63 - 1
         duration = max(0, self.max_timestamp - self.min_timestamp) if count else 0
         return {
-            "version": self.version,
+            "version": BAG_VERSION,
             "storage_identifier": "mcap",
             "duration": {"nanoseconds": duration},
             "starting_time": {"nanoseconds_since_epoch": start},
@@ -697,17 +430,15 @@ class _JazzyWriter(Writer):
             "topics_with_message_count": [
                 {
                     "topic_metadata": {
-                        "name": c.topic,
-                        "type": c.msgtype,
-                        "serialization_format": getattr(c.ext, "serialization_format", "cdr"),
-                        "offered_qos_profiles": dump_qos_v9(
-                            list(getattr(c.ext, "offered_qos_profiles", []))
-                        ),
-                        "type_description_hash": c.digest,
+                        "name": t.topic,
+                        "type": t.msgtype,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": profile_entries(t.qos),
+                        "type_description_hash": t.digest,
                     },
-                    "message_count": self.counts[c.id],
+                    "message_count": self.counts[t.id],
                 }
-                for c in self.connections
+                for t in self.topics
             ],
             "compression_format": "",
             "compression_mode": "",
@@ -717,16 +448,19 @@ class _JazzyWriter(Writer):
             "ros_distro": ROS_DISTRO,
         }
 
+    def _serialized_metadata(self) -> str:
+        """The text of every file's ``rosbag2`` metadata record (rosbag2's serialized
+        metadata: the bag information without its root key)."""
+        return dump_yaml(self._metadata()).rstrip("\n")
+
     def close(self) -> None:
         """Finish the MCAP file and write metadata.yaml (atomically) as Jazzy does."""
         storage = self.storage
-        assert isinstance(storage, McapFile)
+        assert storage is not None
         metadata = self._metadata()
-        storage.serialized_metadata = _dump_yaml(metadata).rstrip("\n")
-        super().close()  # writes rosbags' metadata.yaml, replaced right below
-        tmp = self.metapath.with_suffix(".yaml.tmp")
-        tmp.write_text(dump_metadata(metadata), "utf-8")
-        tmp.replace(self.metapath)
+        storage.close(dump_yaml(metadata).rstrip("\n"))
+        self.storage = None
+        write_metadata(self.path, metadata, "metadata.yaml.tmp")
 
 
 # ------------------------------------------------------------------------------- BagWriter
@@ -834,7 +568,7 @@ class BagWriter:
         custom = _check_custom_data(custom_data or {})
         self.path = bag_directory(path)
         exists = check_target(self.path)
-        self._writer = _JazzyWriter(
+        self._writer = _Bag(
             self.path,
             max_bag_size,
             round(max_bag_duration * 1e9),
@@ -845,9 +579,10 @@ class BagWriter:
         self._writer.custom_data.update(custom)
         try:
             self._writer.open()
-        except (WriterError, OSError) as err:
+        except OSError as err:
             raise BagError(f"{self.path}: cannot create bag: {err}") from None
-        self._connections: list[Connection] = []
+        self._ids: list[int] = []
+        """Handle -> channel id."""
         self._handles: dict[str, int] = {}
         self._write = self._writer.write
         self._closed = False
@@ -865,21 +600,23 @@ class BagWriter:
     @property
     def topics(self) -> dict[str, str]:
         """Topic name -> message type of every added topic, in order of addition."""
-        return {c.topic: c.msgtype for c in self._connections}
+        return {t.topic: t.msgtype for t in self._writer.topics}
 
     @property
     def message_count(self) -> int:
         """Number of messages written so far."""
         return sum(self._writer.counts.values())
 
-    def add_topic(self, topic: str, msgtype: str, qos: str | None = None) -> int:
+    def add_topic(self, topic: str, msgtype: str,
+                  qos: str | Sequence[QosSpec] | None = None) -> int:
         """Register ``topic`` of ``msgtype`` (e.g. ``'nav_msgs/msg/Odometry'``); return a handle.
 
         Args:
             topic: absolute topic name, e.g. ``/robot1/odom``.
             msgtype: ROS 2 type name ``pkg/msg/Name``.
-            qos: the publisher's ``offered_qos_profiles`` as a YAML string (see
-                :func:`qos_yaml`); None or empty for none.
+            qos: the publisher's offered profiles: as recorded (QosSpec, written as they
+                are), or an ``offered_qos_profiles`` YAML string (see :func:`qos_yaml`);
+                None or empty for none.
 
         Raises:
             BagError: the bag is closed, the topic exists already, the type is unknown or the
@@ -889,17 +626,12 @@ class BagWriter:
             raise BagError(f"{self.path}: bag is closed")
         if topic in self._handles:
             raise BagError(f"{self.path}: topic {topic} added twice")
-        profiles = _parse_qos(topic, qos)
+        profiles = (parse_profiles(topic, qos) if qos is None or isinstance(qos, str)
+                    else list(qos))
         definition = message_definition(msgtype)
         digest = type_hash(msgtype)
-        try:
-            connection = self._writer.add_connection(
-                topic, msgtype, msgdef=definition, rihs01=digest, offered_qos_profiles=profiles
-            )
-        except WriterError as err:
-            raise BagError(f"{self.path}: cannot add {topic}: {err}") from None
-        handle = len(self._connections)
-        self._connections.append(connection)
+        handle = len(self._ids)
+        self._ids.append(self._writer.add_topic(topic, msgtype, definition, digest, profiles))
         self._handles[topic] = handle
         return handle
 
@@ -921,12 +653,12 @@ class BagWriter:
             BagError: unknown handle or the bag is closed.
         """
         try:
-            connection = self._connections[handle]
+            cid = self._ids[handle]
         except (IndexError, TypeError):
             raise BagError(f"{self.path}: unknown topic handle {handle!r}") from None
         if self._closed:
             raise BagError(f"{self.path}: bag is closed")
-        self._write(connection, log_time_ns, data)
+        self._write(cid, log_time_ns, data)
 
     def close(self) -> None:
         """Finish the MCAP file and write metadata.yaml; later calls do nothing.
@@ -939,7 +671,7 @@ class BagWriter:
         self._closed = True
         try:
             self._writer.close()
-        except (WriterError, OSError) as err:
+        except OSError as err:
             raise BagError(f"{self.path}: cannot finish bag: {err}") from None
 
     def __enter__(self) -> BagWriter:
