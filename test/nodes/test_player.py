@@ -19,6 +19,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -183,14 +184,17 @@ def test_clock_starts_paused_and_seek_keeps_the_pause():
 
 
 def test_qos_follows_the_offered_profiles_and_falls_back():
-    offered = {"reliability": "best_effort", "durability": "transient_local",
-               "history": "keep_last", "depth": 7}
-    assert choose_qos([offered]) == QosSpec("best_effort", "transient_local", "keep_last", 7)
-    assert choose_qos([]) == FALLBACK_QOS == QosSpec("reliable", "volatile", "keep_last", 1000)
-    mixed = [offered, {**offered, "reliability": "reliable", "depth": 0}]
-    assert choose_qos(mixed) == QosSpec("reliable", "transient_local", "keep_last", 7)
-    assert choose_qos([{"reliability": "system_default", "history": "keep_all"}]) == QosSpec(
-        "reliable", "volatile", "keep_all", 1000)
+    offered = QosSpec(reliability="best_effort", durability="transient_local",
+                      history="keep_last", depth=7)
+    assert choose_qos([offered]) == offered
+    assert choose_qos([]) == FALLBACK_QOS == QosSpec(
+        reliability="reliable", durability="volatile", history="keep_last", depth=1000)
+    mixed = [offered, replace(offered, reliability="reliable", depth=0)]
+    assert choose_qos(mixed) == QosSpec(
+        reliability="reliable", durability="transient_local", history="keep_last", depth=7)
+    assert choose_qos([QosSpec(depth=0, reliability="system_default", history="keep_all")]
+                      ) == QosSpec(reliability="reliable", durability="volatile",
+                                   history="keep_all", depth=1000)
 
 
 def test_remaps_and_bad_options():
@@ -216,9 +220,9 @@ def test_remaps_and_bad_options():
 
 def test_plan_selects_remaps_and_reads_qos(source):
     offered = offered_qos_profiles(source)
-    assert offered["/robot1/odom"][0]["depth"] == LOCKSTEP_QOS.depth
+    assert offered["/robot1/odom"][0].depth == LOCKSTEP_QOS.depth
     mcap_file = next(source.glob("*.mcap"))
-    assert offered_qos_profiles(mcap_file)["/robot1/odom"][0]["reliability"] == "reliable"
+    assert offered_qos_profiles(mcap_file)["/robot1/odom"][0].reliability == "reliable"
     with open_bag(source) as bag:
         plan = make_plan(bag, PlayOptions(bag=str(source), regex=r"^/robot2/",
                                           exclude_topics=("/robot2/odom", "/nope"),
@@ -230,7 +234,8 @@ def test_plan_selects_remaps_and_reads_qos(source):
             ("/robot2/reference", "/ref2"),
             ("/robot2/tracking_error", "/robot2/tracking_error"),
         ]
-        recorded = QosSpec("reliable", "volatile", "keep_last", protocol.LOCKSTEP_QOS.depth)
+        recorded = QosSpec(reliability="reliable", durability="volatile", history="keep_last",
+                           depth=protocol.LOCKSTEP_QOS.depth)
         assert all(t.qos == recorded for t in plan.topics)
         assert plan.clock_hz == 40.0  # /clock is not played: the player publishes its own
         assert any("/nope" in w for w in plan.warnings)
