@@ -52,9 +52,9 @@ else:  # the zstd module rosbags uses (a dependency of rosbags)
     from backports import zstd
 
 __all__ = [
-    "CHUNK_HEAD", "FOOTER_SIZE", "MAGIC", "MESSAGE_HEAD", "MESSAGE_INDEX_ENTRY",
-    "MESSAGE_INDEX_HEAD", "RECORD_HEAD", "McapFile", "Opcode", "chunk_records_start",
-    "metadata_map",
+    "CHUNK_HEAD", "DEFAULT_CHUNK_SIZE", "FOOTER_SIZE", "MAGIC", "MESSAGE_HEAD",
+    "MESSAGE_INDEX_ENTRY", "MESSAGE_INDEX_HEAD", "RECORD_HEAD", "McapFile", "Opcode",
+    "chunk_records_start",
 ]
 
 RECORD_HEAD = struct.Struct("<BQ")
@@ -82,6 +82,9 @@ _MESSAGE_BODY = MESSAGE_HEAD.size - RECORD_HEAD.size
 _INDEX_BODY = MESSAGE_INDEX_HEAD.size - RECORD_HEAD.size
 """A MessageIndex record's length without its entries."""
 
+DEFAULT_CHUNK_SIZE = 768 * 1024
+"""Default chunk size (bytes, uncompressed): mcap's ``DefaultChunkSize``, rosbag2's default."""
+
 _OP_MESSAGE = int(Opcode.MESSAGE)
 _OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
 _NO_TIME = 2**63 - 1
@@ -91,15 +94,6 @@ def chunk_records_start(chunk_offset: int, compression: str) -> int:
     """File offset of the records of the Chunk record at ``chunk_offset`` (compressed as
     ``compression``: '' or a name)."""
     return chunk_offset + CHUNK_HEAD.size + len(compression.encode()) + _CHUNK_RECORDS_LENGTH.size
-
-
-def metadata_map(items: Mapping[str, str]) -> bytes:
-    """A string map serialized as MCAP does (in its order): what a Channel's metadata holds."""
-    builder = RecordBuilder()
-    for key, value in items.items():
-        builder.write_prefixed_string(key)
-        builder.write_prefixed_string(value)
-    return builder.end()
 
 
 def _emit(bio: BinaryIO, *records: McapRecord) -> None:
@@ -140,7 +134,7 @@ class McapFile:
         self,
         file: Path,
         compression: str = "none",
-        chunk_size: int = 768 * 1024,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
         library: str | None = None,
     ) -> None:
         """Create ``file`` (must not exist) and write the MCAP magic and header.

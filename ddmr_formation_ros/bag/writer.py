@@ -59,7 +59,7 @@ from types import TracebackType
 
 from ddmr_formation_ros.bag import _rosbags
 from ddmr_formation_ros.bag.errors import BagError
-from ddmr_formation_ros.bag.mcap_format import McapFile
+from ddmr_formation_ros.bag.mcap_format import DEFAULT_CHUNK_SIZE, McapFile
 from ddmr_formation_ros.bag.metadata import dump_metadata, dump_yaml, write_metadata
 from ddmr_formation_ros.bag.qos import parse_profiles, profile_entries, profiles_text, qos_yaml
 from ddmr_formation_ros.protocol import QosSpec
@@ -69,9 +69,6 @@ ROS_DISTRO = "jazzy"
 
 BAG_VERSION = 9
 """rosbag2 metadata version written by Jazzy."""
-
-DEFAULT_CHUNK_SIZE = 768 * 1024
-"""Default chunk size (bytes, uncompressed): mcap's ``DefaultChunkSize``, rosbag2's default."""
 
 MIN_SPLIT_SIZE = 1024
 """Smallest ``max_bag_size`` (bytes): rosbag2_storage_mcap's ``get_minimum_split_file_size``."""
