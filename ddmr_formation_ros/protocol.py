@@ -3,7 +3,9 @@
 Nodes and the offline simulation both build their messages here, so ``simulate`` writes the
 same topics, types, stamps and payloads as the lockstep graph (docs/interfaces.md).
 
-ROS-free: the QoS of each topic is a plain :class:`QosSpec`; the rclpy profiles the nodes use
+ROS-free: the QoS of each topic is a plain :class:`QosSpec` (the package's one form of a QoS
+profile, defined beside its rosbag2 YAML in :mod:`ddmr_formation_ros.bag.qos`, which must
+not import this module's numerics); the rclpy profiles the nodes use
 (``LOCKSTEP_QOS``, ``REALTIME_INPUT_QOS``, ``TF_STATIC_QOS``, :func:`offered_qos`,
 :func:`input_qos`) are built from them when first asked for, so that only a process that runs
 a node imports rclpy.
@@ -16,9 +18,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 from . import wire
+from .bag.qos import QosSpec
 from .core.control import ControlOutput
 from .core.formation import StructureState
 from .core.noise import NoiseSettings
@@ -330,45 +333,6 @@ def stop_message(stamp: int) -> tuple[str, bytes]:
     """A real-time controller's safe stop: zero torque and an empty velocity (it tracks no
     wheel-speed reference), which tells the planner it is not yet, or no longer, tracking."""
     return TORQUE_CMD, wire.encode_torque_command(stamp, 0.0, 0.0)
-
-
-class QosDuration(NamedTuple):
-    """A QoS duration as rosbag2 writes it: whole seconds and nanoseconds."""
-
-    sec: int
-    nsec: int
-
-
-INFINITE = QosDuration(9223372036, 854775807)
-"""RMW_DURATION_INFINITE as rosbag2 writes it (also what an unspecified duration reports)."""
-
-
-@dataclass(frozen=True, slots=True)
-class QosSpec:
-    """A QoS profile without rclpy, the one form of QoS in the package: the policies by
-    rosbag2's lower-case names (``keep_last``, ``reliable``, ``transient_local``, ...).
-
-    Defaults as ``rclpy.qos.QoSProfile(depth=...)``: keep last, reliable, volatile,
-    liveliness and durations the system's. The graph's topics (:data:`LOCKSTEP`, ...), the
-    profiles a bag records (:mod:`ddmr_formation_ros.bag.qos` reads and writes rosbag2's
-    ``offered_qos_profiles``) and what the player offers are all QosSpec; :func:`ros_profile`
-    turns one into an rclpy ``QoSProfile`` for the nodes.
-
-    Attributes:
-        depth: queue depth for keep_last (messages).
-        deadline, lifespan, liveliness_lease_duration: {sec, nsec}; :data:`INFINITE` when
-            unspecified.
-    """
-
-    depth: int
-    history: str = "keep_last"
-    reliability: str = "reliable"
-    durability: str = "volatile"
-    liveliness: str = "system_default"
-    deadline: QosDuration = INFINITE
-    lifespan: QosDuration = INFINITE
-    liveliness_lease_duration: QosDuration = INFINITE
-    avoid_ros_namespace_conventions: bool = False
 
 
 LOCKSTEP = QosSpec(depth=10000)

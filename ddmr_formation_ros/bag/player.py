@@ -32,9 +32,8 @@ from typing import Any
 
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.metadata import previous_metadata, topic_entries
-from ddmr_formation_ros.bag.qos import parse_profiles
+from ddmr_formation_ros.bag.qos import QosSpec, parse_profiles
 from ddmr_formation_ros.bag.reader import Bag
-from ddmr_formation_ros.protocol import QosSpec
 
 __all__ = [
     "DEFAULT_CLOCK_HZ",

@@ -1,8 +1,12 @@
 """rosbag2's ``offered_qos_profiles``, read and written in this one place, as QosSpec.
 
+:class:`QosSpec` is the package's one form of a QoS profile (the graph's topics in
+:mod:`ddmr_formation_ros.protocol`, what a bag records, what the player offers); it is
+defined here, beside its YAML, so that reading a bag does not import the graph's numerics.
+
 A bag holds each topic's offered profiles twice: in its MCAP channel's metadata as a YAML
 string, and in metadata.yaml as a YAML sequence (version 9; older versions wrote a string,
-with policies as numbers). Both are read into :class:`~ddmr_formation_ros.protocol.QosSpec`
+with policies as numbers). Both are read into :class:`QosSpec`
 (:func:`parse_profiles`) and written from it (:func:`profiles_text`,
 :func:`profile_entries`), keys in rosbag2's order, policies by name (``keep_last``,
 ``reliable``, ...), durations as {sec, nsec}. A profile read from a bag is written back as it
@@ -12,18 +16,61 @@ was; :func:`qos_yaml` is what a publisher offers, as the graph reports it.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import yaml
 
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.metadata import dump_yaml
-from ddmr_formation_ros.protocol import INFINITE, QosDuration, QosSpec
 
 if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
 
-__all__ = ["offered", "parse_profiles", "profile_entries", "profiles_text", "qos_yaml"]
+__all__ = [
+    "INFINITE", "QosDuration", "QosSpec", "offered", "parse_profiles", "profile_entries",
+    "profiles_text", "qos_yaml",
+]
+
+
+class QosDuration(NamedTuple):
+    """A QoS duration as rosbag2 writes it: whole seconds and nanoseconds."""
+
+    sec: int
+    nsec: int
+
+
+INFINITE = QosDuration(9223372036, 854775807)
+"""RMW_DURATION_INFINITE as rosbag2 writes it (also what an unspecified duration reports)."""
+
+
+@dataclass(frozen=True, slots=True)
+class QosSpec:
+    """A QoS profile without rclpy, the one form of QoS in the package: the policies by
+    rosbag2's lower-case names (``keep_last``, ``reliable``, ``transient_local``, ...).
+
+    Defaults as ``rclpy.qos.QoSProfile(depth=...)``: keep last, reliable, volatile,
+    liveliness the system's, durations unspecified (:data:`INFINITE`). The graph's topics
+    (``protocol.LOCKSTEP``, ...), the profiles a bag records (read and written here) and what
+    the player offers are all QosSpec; :func:`ddmr_formation_ros.protocol.ros_profile` turns
+    one into an rclpy ``QoSProfile`` for the nodes.
+
+    Attributes:
+        depth: queue depth for keep_last (messages).
+        deadline, lifespan, liveliness_lease_duration: {sec, nsec}; :data:`INFINITE` when
+            unspecified.
+    """
+
+    depth: int
+    history: str = "keep_last"
+    reliability: str = "reliable"
+    durability: str = "volatile"
+    liveliness: str = "system_default"
+    deadline: QosDuration = INFINITE
+    lifespan: QosDuration = INFINITE
+    liveliness_lease_duration: QosDuration = INFINITE
+    avoid_ros_namespace_conventions: bool = False
+
 
 _NAMES = {
     "history": ("system_default", "keep_last", "keep_all", "unknown"),

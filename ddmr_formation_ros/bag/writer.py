@@ -61,8 +61,13 @@ from ddmr_formation_ros.bag import _rosbags
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.mcap_format import DEFAULT_CHUNK_SIZE, McapFile
 from ddmr_formation_ros.bag.metadata import dump_metadata, dump_yaml, write_metadata
-from ddmr_formation_ros.bag.qos import parse_profiles, profile_entries, profiles_text, qos_yaml
-from ddmr_formation_ros.protocol import QosSpec
+from ddmr_formation_ros.bag.qos import (
+    QosSpec,
+    parse_profiles,
+    profile_entries,
+    profiles_text,
+    qos_yaml,
+)
 
 ROS_DISTRO = "jazzy"
 """Distribution recorded in the bag metadata."""
