@@ -142,6 +142,10 @@ class BagRecorderNode(Node):
         self.subs: dict[str, object] = {}
         self._takers: list[tuple[Callable, type, _Recorded]] = []
         self.clock_ns = 0
+        # Real time: the log time is the node's clock, the system clock unless use_sim_time
+        # (time.time_ns reads the same clock as rclpy's without building a Time per message).
+        sim = self.get_parameter("use_sim_time").value
+        self.now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
         self.received = 0
         self.last_receipt = time.monotonic()
         self.discover()
@@ -245,7 +249,7 @@ class BagRecorderNode(Node):
             if is_clock:
                 self.clock_ns = stamp
         if stamp is None:
-            stamp = self.clock_ns if self.lockstep else self.get_clock().now().nanoseconds
+            stamp = self.clock_ns if self.lockstep else self.now_ns()
         self.bag.write(handle, stamp, data)
         self.received += 1
         self.last_receipt = time.monotonic()

@@ -71,6 +71,9 @@ class FormationNode(Node):
 
     keeps_time = False
     """True for the node whose end is the end of a real-time run (the planner)."""
+    ended = False
+    """Set (process-wide) when a node's exit_code is set: :func:`run_nodes` looks at its
+    nodes' ends then, not after every callback."""
     role = ""
     """What the node is for :func:`~ddmr_formation_ros.settings.live_parameters`:
     ``controller``, ``planner`` or '' (no parameter changes while it runs)."""
@@ -80,7 +83,7 @@ class FormationNode(Node):
         self.settings = declare_settings(self, self.role)
         self.live = frozenset(live_parameters(self.role, self.settings.scenario.time_mode))
         self._retuned: Settings | None = None
-        self.exit_code: int | None = None
+        self._exit_code: int | None = None
         self.rejects = RejectLog(self.get_logger().warning)
         self._gate: list[tuple[Publisher, int]] = []
         self._gate_open = False
@@ -96,6 +99,16 @@ class FormationNode(Node):
         self.clock = proto.StepClock.of(sc)
         self.steps = sc.steps
         self.k = 0  # the lockstep step this node is at
+
+    @property
+    def exit_code(self) -> int | None:
+        """None while running; set by ``finish`` or ``fail``."""
+        return self._exit_code
+
+    @exit_code.setter
+    def exit_code(self, code: int | None) -> None:
+        self._exit_code = code
+        FormationNode.ended = True
 
     # -- live parameters ------------------------------------------------------------------
     def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
@@ -381,6 +394,10 @@ def rcl_reason(exc: Exception) -> str:
     return text.removeprefix("failed to initialize rcl: ")
 
 
+HOUSEKEEPING_PERIOD = 0.02
+"""s between :func:`run_nodes`'s checks of the lockstep timeouts and of the context."""
+
+
 def make_executor(settings: Settings | None):
     """The executor the settings ask for (EventsExecutor only with a spin_once loop)."""
     if settings is not None and settings.graph.executor == "events":
@@ -440,15 +457,24 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
         for node in nodes:
             executor.add_node(node)
         running = list(nodes)
-        while running and rclpy.ok() and not stop.requested:
+        realtime = not nodes[0].lockstep
+        next_check = 0.0
+        while running and not stop.requested:
             executor.spin_once(timeout_sec=0.05)
+            # The rest costs as much as a callback: once per HOUSEKEEPING_PERIOD (timeouts are
+            # seconds), or at once when a node's exit_code was set.
+            now = time.monotonic()
+            if now < next_check and not FormationNode.ended:
+                continue
+            next_check, FormationNode.ended = now + HOUSEKEEPING_PERIOD, False
+            if not rclpy.ok():
+                break
             for node in running:
                 node.check_timeouts()
             failed = [n for n in running if n.exit_code not in (None, EXIT_OK)]
             if failed:
                 return failed[0].exit_code
             running = [n for n in running if n.exit_code is None]
-            realtime = not nodes[0].lockstep
             if realtime and any(n.keeps_time for n in nodes) and not any(
                 n.keeps_time for n in running
             ):
