@@ -6,6 +6,11 @@ topics that appear later are added. A topic is subscribed raw (the serialized CD
 forwarded unchanged on a Foxglove channel with message encoding ``cdr`` and a ``ros2msg``
 schema, the same definition text the bag writer stores (:func:`bag.writer.message_definition`).
 
+Lazy, as foxglove_bridge: a topic is advertised as soon as it is seen, but subscribed in ROS
+only while a client subscribes to its channel (the SDK's ``on_subscribe`` / ``on_unsubscribe``,
+handed to the executor's thread through a guard condition), so a view nobody watches costs the
+graph nothing per message and a client watching three topics costs it three subscriptions.
+
 QoS (what the topic's publishers offer, :func:`view_qos`): a topic whose publishers are all
 reliable and transient local (``/tf_static``-like, latched) is read reliable + transient local,
 so a late view still gets its last messages; every other topic best effort, volatile, keep last
@@ -23,6 +28,8 @@ Usage: ``python -m ddmr_formation_ros.view.node [[HOST:]PORT] [--ros-args ...]``
 from __future__ import annotations
 
 import sys
+import threading
+import time
 from typing import Any
 
 import foxglove
@@ -72,6 +79,33 @@ def view_qos(publishers: list[TopicEndpointInfo]) -> QoSProfile:
     return _LATCHED if latched else _BEST_EFFORT
 
 
+class _Watchers(foxglove.websocket.ServerListener):
+    """Which clients watch which topic, from the SDK's thread; ``changed`` runs then (it must
+    be thread-safe: the node passes a guard condition's ``trigger``)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.by_topic: dict[str, set[int]] = {}
+        self.changed = lambda: None
+
+    def on_subscribe(self, client: foxglove.websocket.Client,
+                     channel: foxglove.websocket.ChannelView) -> None:
+        with self.lock:
+            self.by_topic.setdefault(channel.topic, set()).add(client.id)
+        self.changed()
+
+    def on_unsubscribe(self, client: foxglove.websocket.Client,
+                       channel: foxglove.websocket.ChannelView) -> None:
+        with self.lock:
+            self.by_topic.get(channel.topic, set()).discard(client.id)
+        self.changed()
+
+    def watched(self) -> set[str]:
+        """The topics at least one client subscribes to now."""
+        with self.lock:
+            return {t for t, clients in self.by_topic.items() if clients}
+
+
 class ViewNode(Node):
     """Bridges every topic of the domain to a Foxglove SDK WebSocket server.
 
@@ -82,10 +116,11 @@ class ViewNode(Node):
     def __init__(self, address: ViewAddress) -> None:
         super().__init__(NODE_NAME)
         self.context_fg = foxglove.Context()
+        self.watchers = _Watchers()
         try:
             self.server = foxglove.start_server(
                 name="ddmr_formation_ros view", host=address.host, port=address.port,
-                context=self.context_fg,
+                context=self.context_fg, server_listener=self.watchers,
             )
         except RuntimeError as err:
             raise AddressError(f"cannot listen on {address}: {err}") from None
@@ -93,6 +128,10 @@ class ViewNode(Node):
         self.channels: dict[str, foxglove.Channel] = {}
         self.skipped: set[str] = set()
         self.subscriptions_by_topic: dict[str, Any] = {}
+        self.msg_classes: dict[str, Any] = {}
+        sim = self.get_parameter("use_sim_time").value
+        self.now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
+        self.watchers.changed = self.create_guard_condition(self.follow_watchers).trigger
         self.discover()
         self.create_timer(DISCOVERY_PERIOD, self.discover)
 
@@ -112,7 +151,7 @@ class ViewNode(Node):
             self.bridge(topic, types[0], publishers)
 
     def bridge(self, topic: str, msgtype: str, publishers: list[TopicEndpointInfo]) -> None:
-        """Advertise ``topic`` to the clients and subscribe to it raw."""
+        """Advertise ``topic`` to the clients (subscribed once a client watches it)."""
         try:
             definition = message_definition(msgtype)
             msg_class = message_class(msgtype)
@@ -125,10 +164,20 @@ class ViewNode(Node):
         channel = foxglove.Channel(topic, schema=schema, message_encoding=MESSAGE_ENCODING,
                                    context=self.context_fg)
         self.channels[topic] = channel
-        self.subscriptions_by_topic[topic] = self.create_subscription(
-            msg_class, topic, lambda data, ch=channel: self.forward(ch, data),
-            view_qos(publishers), raw=True,
-        )
+        self.msg_classes[topic] = msg_class
+        self.follow_watchers()
+
+    def follow_watchers(self) -> None:
+        """Subscribe raw to every advertised topic a client watches, drop the others."""
+        watched = self.watchers.watched() & self.channels.keys()
+        for topic in self.subscriptions_by_topic.keys() - watched:
+            self.destroy_subscription(self.subscriptions_by_topic.pop(topic))
+        for topic in watched - self.subscriptions_by_topic.keys():
+            channel = self.channels[topic]
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                self.msg_classes[topic], topic, lambda data, ch=channel: self.forward(ch, data),
+                view_qos(self.get_publishers_info_by_topic(topic)), raw=True,
+            )
 
     def forward(self, channel: foxglove.Channel, data: bytes) -> None:
         """Queue one serialized message for the clients subscribed to ``channel``.
@@ -136,7 +185,7 @@ class ViewNode(Node):
         Log time: the node's clock at receipt (wall time; sim time with use_sim_time).
         """
         if channel.has_sinks():
-            channel.log(data, log_time=self.get_clock().now().nanoseconds)
+            channel.log(data, log_time=self.now_ns())
 
     def close(self) -> None:
         """Stop the server (clients see the connection close) and drop the channels."""
