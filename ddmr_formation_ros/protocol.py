@@ -11,14 +11,13 @@ a node imports rclpy.
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from . import wire
+from . import messages as wire
 from .core.control import ControlOutput
 from .core.formation import StructureState
 from .core.noise import NoiseSettings
@@ -26,66 +25,40 @@ from .core.robot import RobotParams
 from .core.stepper import RobotSample
 from .core.types import Pose2D, SlotReference, wrap_angle
 from .markers import FormationView
-from .wire import Covariance, FrameTransform
+from .messages import Covariance, FrameTransform
+from .messages.topics import (  # noqa: F401  (the graph's topics: protocol.X for every user)
+    CLOCK,
+    CLOCK_TOPIC,
+    FORMATION_MARKERS,
+    FORMATION_PROGRESS,
+    FORMATION_STATE,
+    GRAPH_TOPICS,
+    GROUND_TRUTH,
+    JOINT_STATE,
+    JOINT_STATES,
+    LEADER_ODOM,
+    MARKER_ARRAY,
+    ODOM,
+    ODOMETRY,
+    PLANNER_ROBOT_TOPICS,
+    REFERENCE,
+    ROBOT_TOPICS,
+    TF_AVAILABLE,
+    TF_MESSAGE,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
+    TIME_REFERENCE,
+    TORQUE_CMD,
+    TRACKING_ERROR,
+    TRAJECTORY,
+    VECTOR3_STAMPED,
+    robot_topic,
+)
 
 if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
 
     from .settings import ScenarioSettings, Settings
-
-ODOMETRY = "nav_msgs/msg/Odometry"
-JOINT_STATE = "sensor_msgs/msg/JointState"
-TRAJECTORY = "trajectory_msgs/msg/MultiDOFJointTrajectory"
-CLOCK = "rosgraph_msgs/msg/Clock"
-TIME_REFERENCE = "sensor_msgs/msg/TimeReference"
-MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
-TF_MESSAGE = "tf2_msgs/msg/TFMessage"
-VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
-
-# Per-robot topics (relative names, resolved in the robot's namespace) and their types.
-GROUND_TRUTH, ODOM, JOINT_STATES, TORQUE_CMD, REFERENCE = (
-    "ground_truth",
-    "odom",
-    "joint_states",
-    "wheel_torque_cmd",
-    "reference",
-)
-LEADER_ODOM = "leader_odom"
-"""A leader-follower follower's extra lockstep input: the leader's odom (/robot1/odom) of t_k."""
-ROBOT_TOPICS: dict[str, str] = {
-    GROUND_TRUTH: ODOMETRY,
-    ODOM: ODOMETRY,
-    JOINT_STATES: JOINT_STATE,
-    REFERENCE: TRAJECTORY,
-    TORQUE_CMD: JOINT_STATE,
-}
-TRACKING_ERROR = "tracking_error"
-PLANNER_ROBOT_TOPICS: dict[str, str] = {TRACKING_ERROR: VECTOR3_STAMPED}
-"""Per-robot topics the planner publishes (it knows every robot's ground truth and slot):
-tracking_error, for plots (:func:`tracking_error_message`)."""
-CLOCK_TOPIC = "/clock"
-FORMATION_STATE = "/formation/state"
-FORMATION_PROGRESS = "/formation/progress"
-FORMATION_MARKERS = "/formation/markers"
-TF_TOPIC = "/tf"
-TF_STATIC_TOPIC = "/tf_static"
-TF_AVAILABLE = importlib.util.find_spec("tf2_msgs") is not None
-"""Whether tf2_msgs (TFMessage) is installed: without it no node can publish /tf or /tf_static,
-so neither the graph nor ``simulate`` does (they stay byte-identical)."""
-GRAPH_TOPICS: dict[str, str] = {
-    CLOCK_TOPIC: CLOCK,
-    FORMATION_STATE: ODOMETRY,
-    FORMATION_PROGRESS: TIME_REFERENCE,
-    FORMATION_MARKERS: MARKER_ARRAY,
-    **({TF_TOPIC: TF_MESSAGE, TF_STATIC_TOPIC: TF_MESSAGE} if TF_AVAILABLE else {}),
-}
-"""The planner's topics (lockstep; in real time it publishes no /clock)."""
-
-
-def robot_topic(robot: str, name: str) -> str:
-    """Absolute name of a per-robot topic, e.g. /robot2/odom."""
-    return f"/{robot}/{name}"
-
 
 def sbc_leader(mode: str, robots: Sequence[str], robot: str) -> str | None:
     """The robot whose odom ``robot``'s controller also takes in, or None.
