@@ -15,7 +15,7 @@ from ddmr_formation_ros import conversions as conv
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import iter_messages, open_bag, read_run
 from ddmr_formation_ros.bag.writer import BagWriter
-from ddmr_formation_ros.core.types import Pose2D, SlotReference, WheelState
+from ddmr_formation_ros.core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
 
 MS = 1_000_000
 
@@ -109,7 +109,7 @@ def test_iter_messages_filters_topics_and_reads_single_mcap(tmp_path: Path) -> N
         assert (bag.start_ns, bag.end_ns) == (0, 50 * MS)
     assert read_run(single).robots["robot1"].stamp_ns.size == 4
     torques = [m for *_, m in iter_messages(single, ["/robot1/wheel_torque_cmd"])]
-    assert [conv.torques_from_command(m) for m in torques] == [
+    assert [(m.effort[0], m.effort[1]) for m in torques] == [
         (0.1, -0.1),
         (0.30000000000000004, -0.30000000000000004),
     ]
@@ -137,7 +137,7 @@ def test_reader_tolerates_rmw_padding(tmp_path: Path) -> None:
         assert len(raw) > len(conv.serialize(conv.torque_command(0, 1.5, -2.5)))
         bag.write(h, 0, raw)
     ((*_, msg),) = list(iter_messages(path))
-    assert conv.torques_from_command(msg) == (1.5, -2.5)
+    assert list(msg.name) == list(WHEEL_JOINTS) and list(msg.effort) == [1.5, -2.5]
 
 
 def one_line(err: pytest.ExceptionInfo[BagError]) -> str:
