@@ -63,7 +63,7 @@ class Time:
 
 @dataclass(frozen=True)
 class Text:
-    """A string, fixed by the shape. ``expect``: the name of a read-time check (see read)."""
+    """A string, fixed by the shape."""
 
     name: str
 
