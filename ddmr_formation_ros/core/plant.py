@@ -44,6 +44,11 @@ from .robot import RobotParams, body_velocity
 from .types import Pose2D, WheelState
 
 
+RK4_STABLE = 2.5
+"""A substep h stays below RK4_STABLE / rate of the fastest viscous decay: classical RK4 is
+stable on the negative real axis down to h rate = 2.785, so this keeps a margin."""
+
+
 @dataclass(frozen=True, slots=True)
 class PlantState:
     """Full state: pose of A (m, m, rad), wheel angles (rad), wheel speeds (rad/s)."""
@@ -125,7 +130,8 @@ class Plant:
         friction: wheel friction (default none).
         max_torque: wheel torque limit (N m); 0 means no limit.
         substep: RK4 substep (s), > 0; a control period is split into ceil(dt/substep) equal
-            substeps.
+            substeps, or more when viscous friction is stiff for RK4 (light wheels, strong
+            friction: see :data:`RK4_STABLE`); never for the paper's robot (its bound is 42 ms).
         push: an optional external torque window.
     """
 
@@ -153,6 +159,10 @@ class Plant:
         det = m11 * m11 - m12 * m12
         self._m11, self._m12 = m11, m12
         self._i11, self._i12 = m11 / det, -m12 / det
+        # Viscous friction decays the wheel speeds at rates up to c_v / (Mbar_11 - |Mbar_12|)
+        # (1/s, the largest eigenvalue of Mbar^-1 c_v): RK4 diverges past RK4_STABLE of it.
+        cv = self.friction.viscous
+        self._h_max = RK4_STABLE * (m11 - abs(m12)) / cv if cv > 0.0 else math.inf
         self._vc = params.coriolis_coefficient
         self._r = params.wheel_radius
         self._b = params.half_axle
@@ -193,7 +203,7 @@ class Plant:
             raise ValueError(f"wheel torque command must be finite, got ({tau_r}, {tau_l})")
         tau_r, tau_l = self.saturate(float(tau_r), float(tau_l))
         self._applied = (tau_r, tau_l)
-        n = max(1, math.ceil(dt / self.substep - 1e-9))
+        n = max(1, math.ceil(dt / min(self.substep, self._h_max) - 1e-9))
         h = dt / n
         push = self.push
         pushing = push.duration > 0.0  # else push.torque is (0.0, 0.0) throughout

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -421,6 +421,14 @@ realistic_params = params.filter(lambda p: coupling(p) <= 0.3)
 
 @settings(max_examples=50, deadline=None)
 @given(params, maybe_zero_speeds, maybe_zero_speeds, st.floats(1e-3, 0.1))
+# Light wheels and strong friction: a viscous decay rate of 2e4 1/s, stiff for a 1 ms RK4
+# substep (the plant shortens its substeps then; before, both diverged to inf).
+@example(RobotParams(wheel_radius=0.01, half_axle=0.40625, com_offset=0.0625, body_mass=0.5,
+                     wheel_mass=0.0, body_inertia=0.009765625, wheel_inertia=1e-06,
+                     wheel_diameter_inertia=0.0), 1.0, -1.0, 0.09375)
+@example(RobotParams(wheel_radius=0.01, half_axle=0.40625, com_offset=0.18265472537586125,
+                     body_mass=0.5, wheel_mass=0.0, body_inertia=0.03125, wheel_inertia=1e-06,
+                     wheel_diameter_inertia=0.0), 0.0, 141.0, 0.0625)
 def test_energy_never_increases_with_viscous_friction(p, wr, wl, viscous) -> None:
     plant = Plant(p, PlantState(0.0, 0.0, 0.0, 0.0, 0.0, wr, wl), Friction(0.0, viscous))
     e_prev = energy(p, plant.state)
