@@ -16,11 +16,20 @@ last; start-up and shutdown left out):
   CPU time over the wall time of the run, start-up included) and busy share of the machine.
 
 A run *holds the period* D when the planner's tick interval and every robot's command interval
-(at the probe) have a 99th percentile under ``1.5 D`` and fewer than 1 % of the robot-periods
-are missed (planner ticks that never came, periods a robot's command is missing for, commands
-the recorder lost). The report ends with the largest N that holds, with and without the
-recorder. The probe costs CPU in the bench process (N + 1 deliveries per period), in both
-variants alike; the zero-torque commands of the controllers' watchdog are counted apart.
+(at the probe) have a 99th percentile at most ``P99_MARGIN_MS`` above the machine floor's (a bare
+sleep loop measured at the start of the same bench run; ``1.5 D`` when there is no floor) and
+fewer than 1 % of the robot-periods are missed (planner ticks that never came, periods a robot's
+command is missing for, commands the recorder lost). The bag gives a second view that does not
+depend on the probe: the command intervals at the recorder (the log times of every robot's
+wheel_torque_cmd), reported beside the probe's.
+
+With ``--view`` the graph also runs the live view, watched by a Foxglove client in the bench
+process (:class:`~ddmr_formation_ros.view.watch.Watcher`) subscribed to the shipped layout's
+topics for the run's robots: what a person watching the run in Foxglove costs.
+
+The report ends with the largest N that holds, with and without the recorder. The probe
+costs CPU in the bench process (N + 1 deliveries per period), in both variants alike; the
+zero-torque commands of the controllers' watchdog are counted apart.
 
 The probe joins 2 s after the graph's first process started (see :class:`_LateProbe`); the
 window is what it saw of the steady run (its length is in the report): use runs of 10 s or
@@ -47,7 +56,9 @@ from .bench import scaling_overrides
 from .settings import load_settings
 
 P99_LIMIT = 1.5
-"""The 99th percentile of an interval must stay under this many control periods."""
+"""Without a floor: the 99th percentile of an interval must stay under this many periods."""
+P99_MARGIN_MS = 3.0
+"""With a floor: the 99th percentile may exceed the floor's by at most this (ms)."""
 MISSED_LIMIT = 0.01
 """Fraction of robot-periods that may be missed."""
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -142,11 +153,11 @@ class _LateProbe:
 
 # ---------------------------------------------------------------------------- CPU sampling
 def _role(cmdline: list[str]) -> str:
-    """'planner', 'controller', 'plant', 'recorder' or 'container' from a node's argv."""
+    """'planner', 'controller', 'plant', 'recorder', 'view' or 'container' from a node's argv."""
     text = " ".join(cmdline)
     for module, role in (("plant_node", "plant"), ("ctc_controller_node", "controller"),
                          ("formation_planner_node", "planner"), ("bag_recorder_node", "recorder"),
-                         ("nodes.container", "container")):
+                         ("nodes.container", "container"), ("view.node", "view")):
         if module in text:
             return role
     return "other"
@@ -245,6 +256,7 @@ class RunResult:
 
     robots: int
     recorder: bool
+    viewer: bool = False
     error: str = ""
     ticks: int = 0
     expected_ticks: int = 0
@@ -258,6 +270,8 @@ class RunResult:
     window_s: float = 0.0
     plant_ms: tuple[float, float, float] | None = None
     recorder_lost: int | None = None
+    bag_command_ms: tuple[float, float, float] | None = None
+    view_received: int | None = None
     cpu_roles: dict[str, list[float]] = field(default_factory=dict)
     graph_cores: float = float("nan")
     machine_busy: float = float("nan")
@@ -272,13 +286,18 @@ class RunResult:
         lost += self.recorder_lost or 0
         return lost / (self.robots * self.expected_ticks)
 
-    def holds(self, period_ms: float) -> bool:
-        """The criterion of the module docstring."""
+    def holds(self, limit_ms: float) -> bool:
+        """The criterion of the module docstring, with the p99 limit (ms) of :func:`p99_limit`."""
         if self.error:
             return False
-        limit = P99_LIMIT * period_ms
+        limit = limit_ms
         return (self.planner_ms[1] < limit and self.command_ms[1] < limit
                 and self.missed_fraction < MISSED_LIMIT)
+
+
+def p99_limit(period_ms: float, floor: tuple[float, float, float] | None) -> float:
+    """The p99 an interval must stay under (ms): the floor's p99 + P99_MARGIN_MS, else 1.5 D."""
+    return floor[1] + P99_MARGIN_MS if floor is not None else P99_LIMIT * period_ms
 
 
 def _expected(first: int, last: int, period_ns: int) -> int:
@@ -329,8 +348,8 @@ def analyse_probe(result: RunResult, probe: _Probe, period_ns: int) -> tuple[int
 
 def analyse_bag(result: RunResult, bag: Path, robots: Sequence[str],
                 received: dict[str, list[tuple[int, int, bool]]], window: tuple[int, int]) -> None:
-    """From the bag: every plant's ticks (ground_truth stamps) and the commands the probe got
-    but the recorder lost."""
+    """From the bag: every plant's ticks (ground_truth stamps), the command intervals at the
+    recorder (log times) and the commands the probe got but the recorder lost."""
     from .bag.reader import open_bag
 
     t0, t1 = window
@@ -338,8 +357,9 @@ def analyse_bag(result: RunResult, bag: Path, robots: Sequence[str],
     torque = {proto.robot_topic(r, proto.TORQUE_CMD): r for r in robots}
     plant_ticks: dict[str, list[int]] = {r: [] for r in robots}
     recorded: dict[str, set[int]] = {r: set() for r in robots}
+    logged: dict[str, list[int]] = {r: [] for r in robots}
     with open_bag(bag) as b:
-        for topic, _, _, raw in b.raw_messages([*truth, *torque]):
+        for topic, _, log_time, raw in b.raw_messages([*truth, *torque]):
             stamp = wire.read_stamp(bytes(raw))
             if not t0 <= stamp <= t1:
                 continue
@@ -347,6 +367,9 @@ def analyse_bag(result: RunResult, bag: Path, robots: Sequence[str],
                 plant_ticks[truth[topic]].append(stamp)
             else:
                 recorded[torque[topic]].add(stamp)
+                logged[torque[topic]].append(log_time)
+    result.bag_command_ms = _stats_ms(_pooled_intervals(
+        [np.array(v, dtype=np.int64) for v in logged.values()]))
     result.plant_ms = _stats_ms(_pooled_intervals(
         [np.array(v, dtype=np.int64) for v in plant_ticks.values()]))
     seen = {r: {s for s, _, zero in received[r] if not zero and t0 <= s <= t1} for r in robots}
@@ -354,31 +377,47 @@ def analyse_bag(result: RunResult, bag: Path, robots: Sequence[str],
 
 
 # ------------------------------------------------------------------------------------ runs
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def run_once(scenario: str, n: int, duration: float, recorder: bool, composed: bool,
-             tmp: Path) -> RunResult:
-    """One real-time run of n robots (with or without the recorder), measured."""
+             tmp: Path, viewer: bool = False) -> RunResult:
+    """One real-time run of n robots (with or without the recorder, the watched view),
+    measured."""
     from .launcher.launch import launch
+    from .view.layout import formation_layout, layout_topics
+    from .view.watch import Watcher
 
     overrides = {**scaling_overrides(n, duration), "scenario.time_mode": "realtime"}
     settings, shipped = load_settings(scenario, None, overrides)
-    name = f"n{n}{'r' if recorder else ''}"
+    name = f"n{n}{'r' if recorder else ''}{'v' if viewer else ''}"
     params = tmp / f"{name}-{os.getpid()}-{time.monotonic_ns()}.yaml"  # a unique argv marker
     shutil.copy(shipped, params)
     period_ns = settings.scenario.period_ns
-    result = RunResult(n, recorder)
+    result = RunResult(n, recorder, viewer)
     sampler = _CpuSampler(str(params))
     late = _LateProbe(settings.robots, sampler)
+    view = f"127.0.0.1:{_free_port()}" if viewer else None
+    watcher = (Watcher(f"ws://{view}", layout_topics(formation_layout(settings.robots)))
+               if view else None)
     children0 = os.times()
     wall0 = time.monotonic()
     bag = tmp / name if recorder else None
     try:
         outcome = launch(settings, params, overrides, bag, show_progress=False,
-                         log_dir=tmp / f"{name}-logs", composed=composed)
+                         log_dir=tmp / f"{name}-logs", composed=composed, view=view)
     finally:
         wall = time.monotonic() - wall0
         children = os.times()
         probe = late.close()
         sampler.close()
+        if watcher is not None:
+            result.view_received = sum(watcher.close().values())
     if outcome.code != 0:
         result.error = f"graph run: {outcome.reason}"
         return result
@@ -438,10 +477,13 @@ def format_report(results: Sequence[RunResult], period_ms: float, duration: floa
                   floor: tuple[float, float, float] | None = None) -> str:
     """The report: one row per run, CPU per role, then the largest N that holds."""
     layout = "composed" if composed else "one process per node"
+    limit_ms = p99_limit(period_ms, floor)
+    bound = (f"<= floor p99 + {P99_MARGIN_MS:g} ms = {limit_ms:.1f} ms" if floor is not None
+             else f"< {P99_LIMIT:g} D")
     lines = [
         f"real-time capacity: scenario {scenario} with N robots on a polygon, D = "
         f"{period_ms:g} ms, {duration:g} s per run, {layout}, {os.cpu_count()} cores",
-        f"holds = p99 of planner and command intervals < {P99_LIMIT:g} D and missed < "
+        f"holds = p99 of planner and command intervals {bound} and missed < "
         f"{100 * MISSED_LIMIT:g} % of robot-periods",
     ]
     if floor is not None:
@@ -449,22 +491,26 @@ def format_report(results: Sequence[RunResult], period_ms: float, duration: floa
                      f"(no ROS), intervals med/p99/max {_fmt3(floor)} ms")
     lines += [
         "",
-        f"{'N':>3} {'rec':>3} {'planner ms med/p99/max':>23} {'command ms med/p99/max':>23} "
+        f"{'N':>3} {'rec':>3} {'view':>4} {'planner ms med/p99/max':>23} "
+        f"{'command ms med/p99/max':>23} {'bag cmd ms med/p99/max':>23} "
         f"{'latency ms':>11} {'missed %':>8} {'zero cmd':>8} {'plant ms med/p99/max':>21} "
         f"{'graph cores':>11} {'busy %':>6} {'holds':>5}",
     ]
     for r in results:
         rec = "yes" if r.recorder else "no"
+        view = "yes" if r.viewer else "no"
         if r.error:
-            lines.append(f"{r.robots:>3} {rec:>3} failed: {r.error}")
+            lines.append(f"{r.robots:>3} {rec:>3} {view:>4} failed: {r.error}")
             continue
         plant = _fmt3(r.plant_ms) if r.plant_ms is not None else "-"
+        bag_cmd = _fmt3(r.bag_command_ms) if r.bag_command_ms is not None else "-"
         lat = f"{r.latency_ms[0]:.1f}/{r.latency_ms[1]:.1f}"
         lines.append(
-            f"{r.robots:>3} {rec:>3} {_fmt3(r.planner_ms):>23} {_fmt3(r.command_ms):>23} "
+            f"{r.robots:>3} {rec:>3} {view:>4} {_fmt3(r.planner_ms):>23} "
+            f"{_fmt3(r.command_ms):>23} {bag_cmd:>23} "
             f"{lat:>11} {100 * r.missed_fraction:>8.2f} {r.zero_commands:>8} {plant:>21} "
             f"{r.graph_cores:>11.2f} {100 * r.machine_busy:>6.0f} "
-            f"{'yes' if r.holds(period_ms) else 'NO':>5}"
+            f"{'yes' if r.holds(limit_ms) else 'NO':>5}"
         )
     lines += ["", "CPU per node process over the planner's run (% of one core; mean, max):"]
     for r in results:
@@ -475,6 +521,8 @@ def format_report(results: Sequence[RunResult], period_ms: float, duration: floa
         extra = ""
         if r.recorder_lost is not None:
             extra = f"; recorder lost {r.recorder_lost} commands"
+        if r.view_received is not None:
+            extra += f"; the view's client got {r.view_received} messages"
         lines.append(f"  N={r.robots:<3} rec {'yes' if r.recorder else 'no ':<3} {roles}; "
                      f"probe {100 * r.probe_cores:.0f}{extra}; planner ticks {r.ticks}/"
                      f"{r.expected_ticks}, missing commands {r.missing_commands}; control "
@@ -483,7 +531,7 @@ def format_report(results: Sequence[RunResult], period_ms: float, duration: floa
     lines.append("")
     for recorder in (False, True):
         runs = [r for r in results if r.recorder == recorder]
-        held = [r.robots for r in runs if r.holds(period_ms)]
+        held = [r.robots for r in runs if r.holds(limit_ms)]
         counts = sorted(r.robots for r in runs)
         best = max(held) if held else None
         gap = [n for n in counts if best is not None and n < best and n not in held]
@@ -516,10 +564,11 @@ def run_capacity(args: argparse.Namespace) -> int:
         try:
             for n in counts:
                 for recorder in variants:
-                    print(f"{n} robots, recorder {'on' if recorder else 'off'}: "
+                    print(f"{n} robots, recorder {'on' if recorder else 'off'}"
+                          f"{', view watched' if args.view else ''}: "
                           f"{args.duration:g} s in real time ...", flush=True)
                     results.append(run_once(args.scenario, n, args.duration, recorder,
-                                            args.composed, Path(tmpd)))
+                                            args.composed, Path(tmpd), args.view))
         finally:
             rclpy.shutdown()
     print()

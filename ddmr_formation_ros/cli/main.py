@@ -292,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--realtime-capacity: runs with the recorder, without, or both")
     p.add_argument("--composed", action="store_true",
                    help="--realtime-capacity: planner, controllers and plants in one process")
+    p.add_argument("--view", action="store_true",
+                   help="--realtime-capacity: also run the live view, watched by a Foxglove "
+                        "client subscribed to the shipped layout's topics")
     p.set_defaults(func=cmd_bench)
     return parser
 

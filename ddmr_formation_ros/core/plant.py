@@ -43,7 +43,6 @@ from .errors import ParameterError, check_number
 from .robot import RobotParams, body_velocity
 from .types import Pose2D, WheelState
 
-
 RK4_STABLE = 2.5
 """A substep h stays below RK4_STABLE / rate of the fastest viscous decay: classical RK4 is
 stable on the negative real axis down to h rate = 2.785, so this keeps a margin."""
