@@ -3,17 +3,17 @@
 Every entry point uses it: ``simulate``, the launcher and every node, so a parameter means the
 same thing everywhere. Parameters are flat ROS names with dots (``robot.wheel_radius``); in a
 parameter file they sit under ``/**: ros__parameters:`` (nested maps are flattened with dots).
-``PARAMETERS`` is the schema: name, type, default and description of each one; nodes declare
-exactly these, with the descriptions, and hand the values back to :func:`settings_from_values`.
+``PARAMETERS`` (:mod:`ddmr_formation_ros.params`, re-exported here) is the schema: name,
+type, default, bounds and description of each one; nodes declare exactly these, with the
+descriptions, and hand the values back to :func:`settings_from_values`, which checks each
+value against its spec and then the rules that relate parameters to each other.
 """
 
 from __future__ import annotations
 
-import difflib
-import math
 import re
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,210 +27,25 @@ from .core.noise import MeasurementNoise, NoiseSettings
 from .core.plant import Friction, Plant, PlantState, Push
 from .core.robot import RobotParams
 from .core.stepper import Link, RobotUnit, TeamStepper
-from .core.trajectory import TRAJECTORY_TYPES, Trajectory, make_trajectory
-
-DOUBLE, INTEGER, STRING, BOOL, DOUBLES, STRINGS = (
-    "double",
-    "integer",
-    "string",
-    "bool",
-    "double_array",
-    "string_array",
+from .core.trajectory import Trajectory, make_trajectory
+from .params import (  # noqa: F401  (re-exported: the schema as the loader's users know it)
+    BOOL,
+    CONTROLLER_MODES,
+    DOUBLE,
+    DOUBLES,
+    ESTIMATORS,
+    EXECUTORS,
+    INTEGER,
+    PARAMETERS,
+    SPECS,
+    STRING,
+    STRINGS,
+    TIME_MODES,
+    ParamSpec,
+    check_type,
+    check_value,
+    did_you_mean,
 )
-TIME_MODES = ("lockstep", "realtime")
-CONTROLLER_MODES = ("virtual_structure", "leader_follower")
-ESTIMATORS = ("ekf", "none")
-
-
-@dataclass(frozen=True, slots=True)
-class ParamSpec:
-    """One parameter: its ROS name, type, default and a description with units."""
-
-    name: str
-    type: str
-    default: Any
-    description: str
-    minimum: float | None = None
-    """The smallest value the loader accepts (None: no bound). :func:`check_type` enforces
-    it, and the nodes register it as the parameter's range (``ros2 param describe``)."""
-    strict: bool = False
-    """True when ``minimum`` itself is refused (> minimum rather than >= minimum)."""
-
-
-_P = ParamSpec
-PARAMETERS: tuple[ParamSpec, ...] = (
-    _P("scenario.name", STRING, "custom", "Scenario name, written into the bag's metadata"),
-    _P("scenario.duration", DOUBLE, 188.5, "Simulated time of the run (s), > 0"),
-    _P("scenario.control_period", DOUBLE, 0.01, "Control period D and lockstep step (s), > 0"),
-    _P("scenario.integration_step", DOUBLE, 0.001, "RK4 substep of the plant (s), > 0"),
-    _P("scenario.time_mode", STRING, "lockstep", "lockstep (sim time, deterministic) or realtime"),
-    _P(
-        "scenario.step_timeout",
-        DOUBLE,
-        10.0,
-        "Lockstep: how long a node waits for an input before it gives up (s), > 0",
-    ),
-    _P(
-        "scenario.pace",
-        DOUBLE,
-        0.0,
-        "Lockstep: run at most this many times real time (0 = as fast as possible), >= 0; "
-        "scenario.control_period / pace must stay below scenario.step_timeout",
-    ),
-    _P(
-        "formation.marker_period",
-        DOUBLE,
-        0.1,
-        "Publish /formation/markers every this many seconds of sim time (0 = every step)",
-    ),
-    _P(
-        "formation.tf_period",
-        DOUBLE,
-        0.0,
-        "Publish /tf every this many seconds of sim time (0 = every step), >= 0",
-    ),
-    _P(
-        "graph.record",
-        BOOL,
-        False,
-        "Lockstep: a recorder takes part, so every publisher waits for it before step 0",
-    ),
-    _P(
-        "graph.start_timeout",
-        DOUBLE,
-        60.0,
-        "Lockstep: how long a node waits for its peers to be matched before step 0 (s)",
-    ),
-    _P("graph.executor", STRING, "events",
-       "rclpy executor: events (EventsExecutor, about 3x faster here) or single_threaded"),
-    _P(
-        "graph.input_timeout",
-        DOUBLE,
-        0.1,
-        "Real time: a controller whose inputs are older than this commands zero torque (s)",
-    ),
-    _P("robot.wheel_radius", DOUBLE, 0.025, "Wheel radius r (m), > 0"),
-    _P("robot.half_axle", DOUBLE, 0.1, "Half the axle length b, wheel centre to A (m), > 0"),
-    _P("robot.com_offset", DOUBLE, 0.05, "Distance d from A forward to the centre of mass (m)"),
-    _P("robot.body_mass", DOUBLE, 3.0, "Body mass m_c without wheels (kg), > 0"),
-    _P("robot.wheel_mass", DOUBLE, 0.01, "Mass m_w of one wheel with its motor (kg), >= 0"),
-    _P(
-        "robot.body_inertia",
-        DOUBLE,
-        0.0327,
-        "Body inertia I_c about the vertical through C (kg m^2)",
-    ),
-    _P("robot.wheel_inertia", DOUBLE, 3.125e-6, "Wheel inertia I_w about its axle (kg m^2), > 0"),
-    _P(
-        "robot.wheel_diameter_inertia",
-        DOUBLE,
-        1.575e-6,
-        "Wheel inertia I_m about a diameter (kg m^2), >= 0",
-    ),
-    _P("robot.max_wheel_torque", DOUBLE, 0.0, "Motor torque limit (N m); 0 = no limit"),
-    _P("disturbance.coulomb_friction", DOUBLE, 0.0, "Coulomb friction c_cu per wheel (N m)"),
-    _P("disturbance.viscous_friction", DOUBLE, 0.0, "Viscous friction c_v per wheel (N m s/rad)"),
-    _P("noise.position_stddev", DOUBLE, 0.0, "Measured position noise sigma on x and y (m)"),
-    _P("noise.heading_stddev", DOUBLE, 0.0, "Measured heading noise sigma (rad)"),
-    _P("noise.wheel_speed_stddev", DOUBLE, 0.0, "Measured wheel speed noise sigma (rad/s)"),
-    _P("noise.seed", INTEGER, 1, "Base seed; robot i draws from the stream (seed, i)"),
-    _P("push.robot", STRING, "", "Robot that gets pushed ('' = no push)"),
-    _P("push.start", DOUBLE, 0.0, "Push start time (s)"),
-    _P("push.duration", DOUBLE, 0.0, "Push duration (s); 0 = no push"),
-    _P("push.torque", DOUBLES, [0.0, 0.0], "Push torque on [right, left] wheel (N m)"),
-    _P("trajectory.type", STRING, "circle", "circle, figure_eight, line or lemniscate"),
-    _P(
-        "trajectory.amplitude",
-        DOUBLES,
-        [4.0, 4.0],
-        "circle/figure_eight: [ax, ay] in x = ax sin(s/tx), y = ay cos(s/ty) (m); "
-        "lemniscate: [a, unused]",
-    ),
-    _P(
-        "trajectory.time_scale",
-        DOUBLES,
-        [30.0, 30.0],
-        "circle/figure_eight: [tx, ty] (s); lemniscate: [T, unused], one lap 2 pi T",
-    ),
-    _P("trajectory.center", DOUBLES, [0.0, 0.0], "Centre (or the line's start) [x, y] (m)"),
-    _P("trajectory.speed", DOUBLE, 0.5, "line: speed (m/s), > 0"),
-    _P("trajectory.heading", DOUBLE, 0.0, "line: direction (rad)"),
-    _P(
-        "formation.robots",
-        STRINGS,
-        ["robot1", "robot2", "robot3"],
-        "Robot names (= namespaces); the first is the leader",
-    ),
-    _P("formation.shape", STRING, "custom", "custom (offsets_x/y) or " + ", ".join(SHAPES[1:])),
-    _P("formation.size", DOUBLE, 0.5, "Size of a named shape (m), > 0"),
-    _P(
-        "formation.offsets_x",
-        DOUBLES,
-        [0.0, -0.5, -0.5],
-        "custom shape: slot x offsets in the structure frame, forward (m)",
-    ),
-    _P(
-        "formation.offsets_y",
-        DOUBLES,
-        [0.0, 0.5, -0.5],
-        "custom shape: slot y offsets in the structure frame, left (m)",
-    ),
-    _P(
-        "formation.feedback_gain",
-        DOUBLE,
-        0.0,
-        "Formation feedback K_F in ds/dt = 1/(1 + K_F E) (1/m); 0 = off",
-    ),
-    _P("formation.morph_shape", STRING, "", "Shape to morph into ('' = no morph)"),
-    _P("formation.morph_size", DOUBLE, 0.5, "Size of the shape morphed into (m)"),
-    _P("formation.morph_start", DOUBLE, 0.0, "Structure time at which the morph starts (s)"),
-    _P("formation.morph_duration", DOUBLE, 10.0, "Duration of the morph (s), > 0"),
-    _P("controller.mode", STRING, "virtual_structure",
-       "Controller mode: virtual_structure (every robot tracks its slot of the structure) or "
-       "leader_follower (followers track a slot at their offset from the leader's measured "
-       "odometry, separation-bearing; the leader tracks its structure slot)"),
-    _P("controller.control_point", DOUBLE, 0.05, "Distance l of the control point ahead of A (m)"),
-    _P("controller.outer_gain", DOUBLES, [30.0, 30.0],
-       "Outer-loop gain K = diag(kx, ky) (1/s), lockstep"),
-    _P("controller.kp", DOUBLE, 2500.0, "CTC wheel-angle gain K_p (1/s^2), lockstep"),
-    _P("controller.kd", DOUBLE, 120.0, "CTC wheel-speed gain K_d (1/s), lockstep"),
-    _P("controller.realtime.outer_gain", DOUBLES, [20.0, 20.0],
-       "Outer-loop gain K (1/s) in real-time mode (delay-tolerant set)"),
-    _P("controller.realtime.kp", DOUBLE, 900.0, "CTC K_p (1/s^2) in real-time mode"),
-    _P("controller.realtime.kd", DOUBLE, 30.0, "CTC K_d (1/s) in real-time mode"),
-    _P("controller.spring", DOUBLE, 0.0, "Virtual-structure spring k_S on the control point (N/m)"),
-    _P("controller.damper", DOUBLE, 0.0, "Virtual-structure damper k_D (N s/m)"),
-    _P("estimator.type", STRING, "ekf",
-       "Pose the controller acts on: ekf (Kalman filter fusing the exact wheel encoders with "
-       "the noisy odometry pose; off while the noise is zero) or none (the measured pose)"),
-    _P("estimator.position_process_stddev", DOUBLE, 1e-6,
-       "EKF process noise q_p: dead-reckoning position error per control period (m), > 0"),
-    _P("estimator.heading_process_stddev", DOUBLE, 1e-6,
-       "EKF process noise q_theta: dead-reckoning heading error per control period (rad), > 0"),
-)
-# The bounds the loader enforces whatever the other parameters say (a bound that depends on
-# another parameter, such as integration_step <= control_period, stays in the loader's code).
-_POSITIVE = (
-    "scenario.duration", "scenario.control_period", "scenario.integration_step",
-    "scenario.step_timeout", "graph.start_timeout", "graph.input_timeout",
-    "robot.wheel_radius", "robot.half_axle", "robot.body_mass", "robot.body_inertia",
-    "robot.wheel_inertia", "controller.control_point",
-    "estimator.position_process_stddev", "estimator.heading_process_stddev",
-)
-_NONNEGATIVE = (
-    "formation.marker_period", "formation.tf_period", "robot.com_offset", "robot.wheel_mass",
-    "robot.wheel_diameter_inertia", "robot.max_wheel_torque", "disturbance.coulomb_friction",
-    "disturbance.viscous_friction", "noise.position_stddev", "noise.heading_stddev",
-    "noise.wheel_speed_stddev", "noise.seed", "push.start", "push.duration",
-    "formation.feedback_gain", "controller.kp", "controller.kd", "controller.realtime.kp",
-    "controller.realtime.kd", "controller.spring", "controller.damper",
-)
-PARAMETERS = tuple(
-    replace(p, minimum=0.0, strict=p.name in _POSITIVE)
-    if p.name in _POSITIVE or p.name in _NONNEGATIVE else p
-    for p in PARAMETERS
-)
-SPECS: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
 
 LIVE_GAINS = ("outer_gain", "kp", "kd")
 """The gains of one set (``controller.`` + name in lockstep, ``controller.realtime.`` + name
@@ -277,9 +92,6 @@ class GraphSettings:
     start_timeout: float
     executor: str
     input_timeout: float
-
-
-EXECUTORS = ("single_threaded", "events")
 
 
 @dataclass(frozen=True, slots=True)
@@ -383,89 +195,9 @@ class Settings:
         )
 
 
-# -- type checking ------------------------------------------------------------------------
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _as_float(v: int | float) -> float:
-    """float(v), or inf for an integer too large for a double (float() raises OverflowError)."""
-    try:
-        return float(v)
-    except OverflowError:
-        return math.inf if v > 0 else -math.inf
-
-
-def _show(v: Any) -> str:
-    """repr(v) for messages, shortened (a huge integer has a huge, or even no, repr)."""
-    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 10**30:
-        return f"an integer of about 1e{abs(v).bit_length() * math.log10(2):.0f}"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_show(a) for a in v) + "]"
-    return repr(v)
-
-
-def check_type(spec: ParamSpec, value: Any) -> Any:
-    """Return value converted to the spec's type, or raise ParameterError naming it."""
-    t = spec.type
-    bad = ParameterError(spec.name, f"must be {_article(t)}, got {_show(value)}")
-    if t == DOUBLE:
-        if not _is_number(value):
-            raise bad
-        number = _as_float(value)
-        if not math.isfinite(number):
-            raise ParameterError(spec.name, f"must be finite, got {_show(value)}")
-        return number
-    if t == INTEGER:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad
-        return value
-    if t == STRING:
-        if not isinstance(value, str):
-            raise bad
-        return value
-    if t == BOOL:
-        if not isinstance(value, bool):
-            raise bad
-        return value
-    if t in (DOUBLES, STRINGS):
-        if not isinstance(value, (list, tuple)):
-            raise bad
-        ok = _is_number if t == DOUBLES else (lambda v: isinstance(v, str))
-        if not all(ok(v) for v in value):
-            raise bad
-        if t == DOUBLES:
-            numbers = [_as_float(v) for v in value]
-            if not all(math.isfinite(v) for v in numbers):
-                raise ParameterError(spec.name, f"must hold finite numbers, got {_show(value)}")
-            return numbers
-        return list(value)
-    raise AssertionError(t)
-
-
-def _check_minimum(spec: ParamSpec, value: Any) -> Any:
-    """value, or ParameterError naming the spec when it is below the spec's minimum."""
-    if spec.minimum is None:
-        return value
-    if spec.strict and not value > spec.minimum:
-        raise ParameterError(spec.name, f"must be > {spec.minimum:g}, got {_show(value)}")
-    if not value >= spec.minimum:
-        raise ParameterError(spec.name, f"must be >= {spec.minimum:g}, got {_show(value)}")
-    return value
-
-
-def _article(t: str) -> str:
-    return {
-        DOUBLE: "a number",
-        INTEGER: "an integer",
-        STRING: "a string",
-        BOOL: "true or false",
-        DOUBLES: "a list of numbers",
-        STRINGS: "a list of strings",
-    }[t]
-
-
 def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+    """value, or ParameterError when it is not one of choices (a rule the schema cannot
+    say alone, e.g. the shapes a morph may go to)."""
     if value not in choices:
         raise ParameterError(name, f"must be one of {', '.join(choices)}, got {value!r}")
     return value
@@ -474,12 +206,6 @@ def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
 def _positive(name: str, value: float) -> float:
     if not value > 0:
         raise ParameterError(name, f"must be > 0, got {value!r}")
-    return value
-
-
-def _nonnegative(name: str, value: float) -> float:
-    if not value >= 0:
-        raise ParameterError(name, f"must be >= 0, got {value!r}")
     return value
 
 
@@ -514,24 +240,22 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
     for name in values:
         if name not in SPECS:
             raise ParameterError(name, "unknown parameter" + did_you_mean(name, SPECS))
-    v = {p.name: _check_minimum(p, check_type(p, values.get(p.name, p.default)))
-         for p in PARAMETERS}
-
-    period = _positive("scenario.control_period", v["scenario.control_period"])
-    duration = _positive("scenario.duration", v["scenario.duration"])
+    v = {p.name: check_value(p, values.get(p.name, p.default)) for p in PARAMETERS}
+    # Each value is checked against its spec (type, choices, bounds); what follows are the
+    # rules that relate parameters to each other or hold for one choice only.
+    period, duration = v["scenario.control_period"], v["scenario.duration"]
     if round(duration / period) < 1:
         raise ParameterError(
             "scenario.duration",
             f"must be at least one scenario.control_period ({period}), got {duration}",
         )
-    substep = _positive("scenario.integration_step", v["scenario.integration_step"])
+    substep = v["scenario.integration_step"]
     if substep > period:
         raise ParameterError(
             "scenario.integration_step",
             f"must be <= scenario.control_period ({period}), got {substep}",
         )
-    step_timeout = _positive("scenario.step_timeout", v["scenario.step_timeout"])
-    pace = _nonnegative("scenario.pace", v["scenario.pace"])
+    step_timeout, pace = v["scenario.step_timeout"], v["scenario.pace"]
     if pace > 0 and period / pace >= step_timeout:
         raise ParameterError(
             "scenario.pace",
@@ -543,10 +267,10 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         duration=duration,
         control_period=period,
         integration_step=substep,
-        time_mode=_choice("scenario.time_mode", v["scenario.time_mode"], TIME_MODES),
+        time_mode=v["scenario.time_mode"],
         step_timeout=step_timeout,
-        marker_period=_nonnegative("formation.marker_period", v["formation.marker_period"]),
-        tf_period=_nonnegative("formation.tf_period", v["formation.tf_period"]),
+        marker_period=v["formation.marker_period"],
+        tf_period=v["formation.tf_period"],
         pace=pace,
     )
     robot = RobotParams(
@@ -557,8 +281,6 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         }
     )
     max_torque = v["robot.max_wheel_torque"]
-    if max_torque < 0:
-        raise ParameterError("robot.max_wheel_torque", f"must be >= 0, got {max_torque!r}")
     friction = Friction(v["disturbance.coulomb_friction"], v["disturbance.viscous_friction"])
     noise = NoiseSettings(
         v["noise.position_stddev"],
@@ -581,7 +303,7 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         raise ParameterError("push.robot", f"{push_robot!r} is not one of {list(robots)}")
     push = Push(v["push.start"], v["push.duration"], *_pair("push.torque", v["push.torque"]))
     trajectory = make_trajectory(
-        _choice("trajectory.type", v["trajectory.type"], TRAJECTORY_TYPES),
+        v["trajectory.type"],
         _pair("trajectory.amplitude", v["trajectory.amplitude"]),
         _pair("trajectory.time_scale", v["trajectory.time_scale"]),
         _pair("trajectory.center", v["trajectory.center"]),
@@ -599,13 +321,11 @@ def settings_from_values(values: Mapping[str, Any]) -> Settings:
         v["controller.damper"],
     )
     feedback_gain = v["formation.feedback_gain"]
-    if feedback_gain < 0:
-        raise ParameterError("formation.feedback_gain", f"must be >= 0, got {feedback_gain!r}")
     graph = GraphSettings(
         record=v["graph.record"],
-        start_timeout=_positive("graph.start_timeout", v["graph.start_timeout"]),
-        executor=_choice("graph.executor", v["graph.executor"], EXECUTORS),
-        input_timeout=_positive("graph.input_timeout", v["graph.input_timeout"]),
+        start_timeout=v["graph.start_timeout"],
+        executor=v["graph.executor"],
+        input_timeout=v["graph.input_timeout"],
     )
     return Settings(
         scenario=scenario,
@@ -662,21 +382,17 @@ def unused_gain_note(name: str, time_mode: str) -> str:
 
 def _gain_set(v: Mapping[str, Any], prefix: str) -> tuple[tuple[float, float], float, float]:
     """One gain set (``controller.`` or ``controller.realtime.``): outer_gain [kx, ky] (1/s,
-    each > 0), kp (1/s^2) and kd (1/s), both >= 0; ParameterError names the exact parameter."""
+    each > 0: a bound no ROS range can say of an array), kp (1/s^2) and kd (1/s), whose
+    bounds the schema checks; ParameterError names the exact parameter."""
     name = f"{prefix}outer_gain"
     kx, ky = _pair(name, v[name])
-    _positive(name, kx)
-    _positive(name, ky)
-    return (kx, ky), _nonnegative(f"{prefix}kp", v[f"{prefix}kp"]), _nonnegative(
-        f"{prefix}kd", v[f"{prefix}kd"])
+    return (_positive(name, kx), _positive(name, ky)), v[f"{prefix}kp"], v[f"{prefix}kd"]
 
 
 def _estimator(v: Mapping[str, Any], noise: NoiseSettings) -> EstimatorSettings | None:
     """estimator.*, checked: the EKF's settings (it assumes the scenario's measurement noise,
     as the controller assumes the robot's mass: the sensors' data sheet), None for 'none'."""
-    if _choice("estimator.type", v["estimator.type"], ESTIMATORS) == "none":
-        _positive("estimator.position_process_stddev", v["estimator.position_process_stddev"])
-        _positive("estimator.heading_process_stddev", v["estimator.heading_process_stddev"])
+    if v["estimator.type"] == "none":
         return None
     return EstimatorSettings(
         noise.position_stddev, noise.heading_stddev,
@@ -686,7 +402,7 @@ def _estimator(v: Mapping[str, Any], noise: NoiseSettings) -> EstimatorSettings 
 
 def _controller_mode(v: Mapping[str, Any]) -> str:
     """controller.mode, checked; leader_follower keeps fixed offsets (no morph)."""
-    mode = _choice("controller.mode", v["controller.mode"], CONTROLLER_MODES)
+    mode = v["controller.mode"]
     if mode == "leader_follower" and v["formation.morph_shape"]:
         raise ParameterError(
             "formation.morph_shape", "must be '' with controller.mode leader_follower"
@@ -814,13 +530,6 @@ def config_dir() -> Path:
         if c.is_dir():
             return c
     return candidates[0]
-
-
-def did_you_mean(word: str, known: Iterable[str]) -> str:
-    """``' (did you mean X?)'`` for the closest of ``known`` to a misspelt ``word``
-    (difflib), or '' when none is close."""
-    close = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]}?)" if close else ""
 
 
 def scenario_names() -> list[str]:

@@ -1,6 +1,8 @@
-"""The parameter table of docs/parameters.md is the schema's (settings.PARAMETERS), row for row.
+"""The parameter tables of docs/parameters.md are the schema's (params.TABLES: the scenario's,
+the recorder's, the player's), row for row and in that order.
 
-To regenerate it after changing the schema: ``python -m test.test_readme`` prints the table.
+To regenerate them after changing the schema: ``python -m ddmr_formation_ros.params`` prints
+the tables.
 """
 
 from __future__ import annotations
@@ -8,24 +10,13 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from ddmr_formation_ros.settings import PARAMETERS, ParamSpec
+from ddmr_formation_ros.params import TABLES, table_row
 
 PARAMETERS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 _ROW = re.compile(r"^\| `(?P<name>[a-z_.]+)` \| (?P<type>\w+) \| `(?P<default>[^`]*)` \| .*\|$")
 
 
-def table_row(spec: ParamSpec) -> str:
-    """The table row of one parameter."""
-    return f"| `{spec.name}` | {spec.type} | `{spec.default}` | {spec.description} |"
-
-
-def test_parameter_table_matches_the_schema() -> None:
+def test_parameter_tables_match_the_schema() -> None:
     rows = [line for line in PARAMETERS_PAGE.read_text(encoding="utf-8").splitlines()
             if _ROW.match(line)]
-    assert rows == [table_row(p) for p in PARAMETERS]
-
-
-if __name__ == "__main__":
-    print("| parameter | type | default | meaning (units) |\n|---|---|---|---|")
-    for p in PARAMETERS:
-        print(table_row(p))
+    assert rows == [table_row(p) for specs in TABLES.values() for p in specs]

@@ -19,7 +19,6 @@ leading ``/``).
 
 from __future__ import annotations
 
-import math
 import re
 import select
 import sys
@@ -34,6 +33,8 @@ import yaml
 
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import Bag
+from ddmr_formation_ros.core.errors import ParameterError
+from ddmr_formation_ros.params import PLAYER_PARAMETERS, STRINGS, check_value, default
 
 __all__ = [
     "DEFAULT_CLOCK_HZ",
@@ -84,40 +85,23 @@ class PlayOptions:
             publisher to have at least one matched subscriber; 0 = do not wait, inf = forever.
     """
 
-    bag: str = ""
-    rate: float = 1.0
-    loop: bool = False
-    clock_hz: float = 0.0
-    topics: tuple[str, ...] = ()
-    regex: str = ""
-    exclude_topics: tuple[str, ...] = ()
-    exclude_regex: str = ""
-    start_offset: float = 0.0
-    remap: tuple[str, ...] = ()
-    start_paused: bool = False
-    wait_for_subscribers: float = 0.0
+    bag: str = default("bag.path")
+    rate: float = default("play.rate")
+    loop: bool = default("play.loop")
+    clock_hz: float = default("play.clock")
+    topics: tuple[str, ...] = default("play.topics")
+    regex: str = default("play.regex")
+    exclude_topics: tuple[str, ...] = default("play.exclude_topics")
+    exclude_regex: str = default("play.exclude_regex")
+    start_offset: float = default("play.start_offset")
+    remap: tuple[str, ...] = default("play.remap")
+    start_paused: bool = default("play.start_paused")
+    wait_for_subscribers: float = default("play.wait_for_subscribers")
 
     def check(self) -> None:
-        """Raise BagError (one line) when an option is out of range or malformed."""
-        if not self.bag:
-            raise BagError("no bag given (bag.path)")
-        if not (math.isfinite(self.rate) and self.rate > 0):
-            raise BagError(f"play.rate (--rate): rate must be a number > 0, got {self.rate:g}")
-        if not (math.isfinite(self.clock_hz) and self.clock_hz >= 0):
-            raise BagError(f"play.clock (--clock): clock rate must be >= 0 Hz (0 = no clock), "
-                           f"got {self.clock_hz:g}")
-        if not (math.isfinite(self.start_offset) and self.start_offset >= 0):
-            raise BagError(f"play.start_offset (--start-offset): start offset must be >= 0 s, "
-                           f"got {self.start_offset:g}")
-        if math.isnan(self.wait_for_subscribers) or self.wait_for_subscribers < 0:
-            raise BagError(
-                "play.wait_for_subscribers (--wait-for-subscribers): wait for subscribers "
-                f"must be >= 0 s, got {self.wait_for_subscribers:g}"
-            )
-        for label, pattern in (("play.regex (--regex)", self.regex),
-                               ("play.exclude_regex (--exclude-regex)", self.exclude_regex)):
-            _compile(label, pattern)
-        parse_remaps(self.remap)
+        """Raise ParameterError (one line naming the parameter) when an option is of the
+        wrong type, out of range or malformed (the schema's checks: params.PLAYER_PARAMETERS)."""
+        options_from_parameters(self.parameters())
 
     def parameters(self) -> dict[str, Any]:
         """The node parameters (name -> value) that select these options.
@@ -126,102 +110,78 @@ class PlayOptions:
         """
         return {
             "bag.path": self.bag,
-            "play.rate": float(self.rate),
+            "play.rate": _float(self.rate),
             "play.loop": self.loop,
-            "play.clock": float(self.clock_hz),
+            "play.clock": _float(self.clock_hz),
             "play.topics": list(self.topics) or "",
             "play.regex": self.regex,
             "play.exclude_topics": list(self.exclude_topics) or "",
             "play.exclude_regex": self.exclude_regex,
-            "play.start_offset": float(self.start_offset),
+            "play.start_offset": _float(self.start_offset),
             "play.remap": list(self.remap) or "",
             "play.start_paused": self.start_paused,
-            "play.wait_for_subscribers": float(self.wait_for_subscribers),
+            "play.wait_for_subscribers": _float(self.wait_for_subscribers),
         }
 
 
-PARAMETER_DESCRIPTIONS: dict[str, str] = {
-    "bag.path": "Bag to play: a rosbag2 directory or a single .mcap file",
-    "play.rate": "Playback speed factor, > 0 (log-time differences are divided by it)",
-    "play.loop": "Start again from the start offset at the end of the bag",
-    "play.clock": "Publish /clock from the bag's log time at this rate (Hz); 0 = no clock",
-    "play.topics": "Exact names of the topics to play ('' = all)",
-    "play.regex": "Also play topics matching this regular expression ('' = none)",
-    "play.exclude_topics": "Exact names of topics not to play",
-    "play.exclude_regex": "Do not play topics matching this regular expression ('' = none)",
-    "play.start_offset": "Start this long after the bag's first message (s), >= 0",
-    "play.remap": "Topic renames OLD:=NEW (a string or a string array)",
-    "play.start_paused": "Start paused; resume with the ~/resume service or the space key",
-    "play.wait_for_subscribers": (
-        "Wait up to this long for every publisher to have a subscriber (s); 0 = do not wait"
-    ),
-}
-"""Every parameter of bag_player_node with its description (defaults: PlayOptions())."""
+def _float(value: Any) -> Any:
+    """An int as a float (a double parameter); anything else unchanged, for the check."""
+    return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
 
 
-def _strings(name: str, value: Any) -> tuple[str, ...]:
-    """A string-or-string-array parameter as a tuple ('' and [] are empty)."""
+def _strings(value: Any) -> Any:
+    """A string-array parameter as a list: one string is a list of one ('' none), an empty
+    array of any type is []; anything else unchanged, for the schema's check to refuse."""
     if isinstance(value, str):
-        return (value,) if value else ()
-    if isinstance(value, list | tuple) and all(isinstance(v, str) for v in value):
-        return tuple(v for v in value if v)
-    if hasattr(value, "__len__") and len(value) == 0:  # an empty array of any type
-        return ()
-    raise BagError(f"parameter {name!r}: expected a string or a string array, got {value!r}")
-
-
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise BagError(f"parameter {name!r}: expected a number, got {value!r}")
-    return float(value)
-
-
-def _flag(name: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise BagError(f"parameter {name!r}: expected true or false, got {value!r}")
-    return value
+        return [value] if value else []
+    if hasattr(value, "__len__") and not isinstance(value, Mapping) and len(value) == 0:
+        return []
+    return list(value) if isinstance(value, list | tuple) else value
 
 
 def options_from_parameters(values: Mapping[str, Any]) -> PlayOptions:
-    """Validated PlayOptions from node parameter values (see PARAMETER_DESCRIPTIONS).
+    """Validated PlayOptions from node parameter values (params.PLAYER_PARAMETERS; a value
+    not given takes the schema's default).
 
     Raises:
-        BagError: a value of the wrong type or out of range (one line naming it).
+        ParameterError: a value of the wrong type or out of range (one line naming it).
+        BagError: a malformed remap.
     """
-    bag = values.get("bag.path", "")
-    if not isinstance(bag, str):
-        raise BagError(f"parameter 'bag.path': expected a string, got {bag!r}")
-    regex, exclude_regex = values.get("play.regex", ""), values.get("play.exclude_regex", "")
-    for name, value in (("play.regex", regex), ("play.exclude_regex", exclude_regex)):
-        if not isinstance(value, str):
-            raise BagError(f"parameter {name!r}: expected a string, got {value!r}")
+    v = {}
+    for spec in PLAYER_PARAMETERS:
+        value = values.get(spec.name, spec.default)
+        v[spec.name] = check_value(spec, _strings(value) if spec.type == STRINGS else value)
+    if not v["bag.path"]:
+        raise ParameterError("bag.path", "is required: the bag to play")
+    for name in ("play.regex", "play.exclude_regex"):
+        _compile(name, v[name])
     options = PlayOptions(
-        bag=bag,
-        rate=_number("play.rate", values.get("play.rate", 1.0)),
-        loop=_flag("play.loop", values.get("play.loop", False)),
-        clock_hz=_number("play.clock", values.get("play.clock", 0.0)),
-        topics=_strings("play.topics", values.get("play.topics", "")),
-        regex=regex,
-        exclude_topics=_strings("play.exclude_topics", values.get("play.exclude_topics", "")),
-        exclude_regex=exclude_regex,
-        start_offset=_number("play.start_offset", values.get("play.start_offset", 0.0)),
-        remap=_strings("play.remap", values.get("play.remap", "")),
-        start_paused=_flag("play.start_paused", values.get("play.start_paused", False)),
-        wait_for_subscribers=_number(
-            "play.wait_for_subscribers", values.get("play.wait_for_subscribers", 0.0)
-        ),
+        bag=v["bag.path"],
+        rate=v["play.rate"],
+        loop=v["play.loop"],
+        clock_hz=v["play.clock"],
+        topics=tuple(t for t in v["play.topics"] if t),
+        regex=v["play.regex"],
+        exclude_topics=tuple(t for t in v["play.exclude_topics"] if t),
+        exclude_regex=v["play.exclude_regex"],
+        start_offset=v["play.start_offset"],
+        remap=tuple(r for r in v["play.remap"] if r),
+        start_paused=v["play.start_paused"],
+        wait_for_subscribers=v["play.wait_for_subscribers"],
     )
-    options.check()
+    parse_remaps(options.remap)
     return options
 
 
-def _compile(label: str, pattern: str) -> re.Pattern[str] | None:
+def _compile(name: str, pattern: str) -> re.Pattern[str] | None:
+    """The compiled regular expression of parameter ``name`` (None for ''), or
+    ParameterError naming it."""
     if not pattern:
         return None
     try:
         return re.compile(pattern)
     except re.error as exc:
-        raise BagError(f"{label} {pattern!r} is not a regular expression: {exc}") from None
+        raise ParameterError(name, f"{pattern!r} is not a regular expression: {exc}") from None
 
 
 def _absolute(name: str, what: str) -> str:
@@ -428,8 +388,8 @@ def make_plan(bag: Bag, options: PlayOptions) -> PlayPlan:
         )
     warnings = [f"excluded topic {t} is not in the bag" for t in options.exclude_topics
                 if t not in bag.topics]
-    regex = _compile("regex", options.regex)
-    exclude_regex = _compile("exclude regex", options.exclude_regex)
+    regex = _compile("play.regex", options.regex)
+    exclude_regex = _compile("play.exclude_regex", options.exclude_regex)
     selected = set(options.topics)
     everything = not options.topics and regex is None
     profiles = offered_qos_profiles(bag.path)

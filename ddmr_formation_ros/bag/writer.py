@@ -79,6 +79,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ddmr_formation_ros.bag.errors import BagError
+from ddmr_formation_ros.params import COMPRESSIONS, default
 
 if sys.version_info >= (3, 14):
     from compression import zstd
@@ -91,14 +92,13 @@ ROS_DISTRO = "jazzy"
 BAG_VERSION = 9
 """rosbag2 metadata version written by Jazzy."""
 
-DEFAULT_CHUNK_SIZE = 768 * 1024
+DEFAULT_CHUNK_SIZE: int = default("bag.chunk_size")
 """Default chunk size (bytes, uncompressed): mcap's ``DefaultChunkSize``, rosbag2's default."""
 
 MIN_SPLIT_SIZE = 1024
 """Smallest ``max_bag_size`` (bytes): rosbag2_storage_mcap's ``get_minimum_split_file_size``."""
 
-COMPRESSIONS = ("none", "zstd")
-"""Chunk compressions: ``none`` or ``zstd`` (per-chunk MCAP compression)."""
+# COMPRESSIONS (from the schema, params.py): ``none`` or ``zstd`` (per-chunk MCAP compression).
 
 __all__ = [
     "BAG_VERSION",

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..params import check, default
 from .errors import ParameterError, check_number
 from .estimator import EstimatorSettings, PoseEstimator
 from .robot import RobotParams
@@ -54,22 +55,21 @@ class ControllerGains:
         damper: k_D of the virtual-structure damper on P (N s/m), >= 0.
     """
 
-    control_point: float = 0.05
-    outer_gain: tuple[float, float] = (30.0, 30.0)
-    kp: float = 2500.0
-    kd: float = 120.0
-    spring: float = 0.0
-    damper: float = 0.0
+    control_point: float = default("controller.control_point")
+    outer_gain: tuple[float, float] = default("controller.outer_gain")
+    kp: float = default("controller.kp")
+    kd: float = default("controller.kd")
+    spring: float = default("controller.spring")
+    damper: float = default("controller.damper")
 
     def __post_init__(self) -> None:
-        check_number("controller.control_point", self.control_point, 0.0, strict=True)
         gain = self.outer_gain
         if not (isinstance(gain, (tuple, list)) and len(gain) == 2):
             raise ParameterError("controller.outer_gain", f"must be two numbers, got {gain!r}")
-        for value in gain:
+        for value in gain:  # each > 0: a bound the schema gives scalars only
             check_number("controller.outer_gain", value, 0.0, strict=True)
-        for name in ("kp", "kd", "spring", "damper"):
-            check_number(f"controller.{name}", getattr(self, name), 0.0)
+        for name in ("control_point", "kp", "kd", "spring", "damper"):
+            check(f"controller.{name}", getattr(self, name))
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +97,7 @@ class CtcController:
         self, params: RobotParams, gains: ControllerGains, period: float, max_torque: float = 0.0,
         estimator: PoseEstimator | None = None,
     ) -> None:
-        check_number("robot.max_wheel_torque", max_torque, 0.0)
+        check("robot.max_wheel_torque", max_torque)
         self.params = params
         self.gains = gains
         self.period = period

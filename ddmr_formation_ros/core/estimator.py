@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import check_number
+from ..params import check, default
 from .robot import RobotParams
 from .types import Pose2D, WheelState, wrap_angle
 
@@ -51,18 +51,16 @@ class EstimatorSettings:
         heading_process_stddev: q_theta, dead-reckoning heading error per period (rad), > 0.
     """
 
-    position_stddev: float = 0.0
-    heading_stddev: float = 0.0
-    position_process_stddev: float = 1e-6
-    heading_process_stddev: float = 1e-6
+    position_stddev: float = default("noise.position_stddev")
+    heading_stddev: float = default("noise.heading_stddev")
+    position_process_stddev: float = default("estimator.position_process_stddev")
+    heading_process_stddev: float = default("estimator.heading_process_stddev")
 
     def __post_init__(self) -> None:
-        check_number("noise.position_stddev", self.position_stddev, 0.0)
-        check_number("noise.heading_stddev", self.heading_stddev, 0.0)
-        check_number("estimator.position_process_stddev",
-                     self.position_process_stddev, 0.0, strict=True)
-        check_number("estimator.heading_process_stddev",
-                     self.heading_process_stddev, 0.0, strict=True)
+        check("noise.position_stddev", self.position_stddev)
+        check("noise.heading_stddev", self.heading_stddev)
+        check("estimator.position_process_stddev", self.position_process_stddev)
+        check("estimator.heading_process_stddev", self.heading_process_stddev)
 
     @property
     def enabled(self) -> bool:

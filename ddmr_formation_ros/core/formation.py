@@ -12,13 +12,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
+from ..params import SHAPES, check, default
 from . import jet as J
 from .errors import ParameterError, check_number
 from .jet import Jet
 from .trajectory import Trajectory
 from .types import SlotReference
-
-SHAPES = ("custom", "triangle", "line", "wedge", "diamond", "polygon")
 
 Offsets = list[tuple[float, float]]
 
@@ -93,8 +92,8 @@ class Formation:
     robots: tuple[str, ...]
     offsets: tuple[tuple[float, float], ...]
     target: tuple[tuple[float, float], ...] | None = None
-    morph_start: float = 0.0
-    morph_duration: float = 0.0
+    morph_start: float = default("formation.morph_start")
+    morph_duration: float = default("formation.morph_duration")
 
     def __post_init__(self) -> None:
         if not self.robots:
@@ -213,7 +212,7 @@ class VirtualStructure:
     def retune(self, feedback_gain: float) -> None:
         """Use the formation feedback gain K_F (1/m, >= 0) from the next step on (the
         structure's s and rate carry on)."""
-        self.feedback_gain = check_number("formation.feedback_gain", feedback_gain, 0.0)
+        self.feedback_gain = check("formation.feedback_gain", feedback_gain)
 
     def _slots(self, s: float, rate: float) -> tuple[StructureState, list[SlotReference]]:
         sj = Jet.variable(s, rate, 4)

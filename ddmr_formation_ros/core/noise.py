@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError, check_number
+from ..params import check, default
 from .robot import RobotParams, body_velocity
 from .types import Pose2D, WheelState
 
@@ -20,16 +20,14 @@ from .types import Pose2D, WheelState
 class NoiseSettings:
     """Standard deviations: position (m, on x and y), heading (rad), wheel speed (rad/s)."""
 
-    position_stddev: float = 0.0
-    heading_stddev: float = 0.0
-    wheel_speed_stddev: float = 0.0
-    seed: int = 1
+    position_stddev: float = default("noise.position_stddev")
+    heading_stddev: float = default("noise.heading_stddev")
+    wheel_speed_stddev: float = default("noise.wheel_speed_stddev")
+    seed: int = default("noise.seed")
 
     def __post_init__(self) -> None:
-        for name in ("position_stddev", "heading_stddev", "wheel_speed_stddev"):
-            check_number(f"noise.{name}", getattr(self, name), 0.0)
-        if not (isinstance(self.seed, int) and self.seed >= 0):
-            raise ParameterError("noise.seed", f"must be an integer >= 0, got {self.seed!r}")
+        for name in ("position_stddev", "heading_stddev", "wheel_speed_stddev", "seed"):
+            check(f"noise.{name}", getattr(self, name))
 
     @property
     def enabled(self) -> bool:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError, check_number
+from ..params import check, default
 from .robot import RobotParams, body_velocity
 from .types import Pose2D, WheelState
 
@@ -70,12 +70,12 @@ class Friction:
         viscous: c_v (N m s/rad), >= 0.
     """
 
-    coulomb: float = 0.0
-    viscous: float = 0.0
+    coulomb: float = default("disturbance.coulomb_friction")
+    viscous: float = default("disturbance.viscous_friction")
 
     def __post_init__(self) -> None:
         for name in ("coulomb", "viscous"):
-            _check_nonnegative(f"disturbance.{name}_friction", getattr(self, name))
+            check(f"disturbance.{name}_friction", getattr(self, name))
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,26 +85,21 @@ class Push:
     Active for start <= t < start + duration. ``duration = 0`` disables it.
     """
 
-    start: float = 0.0
-    duration: float = 0.0
-    torque_r: float = 0.0
-    torque_l: float = 0.0
+    start: float = default("push.start")
+    duration: float = default("push.duration")
+    torque_r: float = default("push.torque")[0]
+    torque_l: float = default("push.torque")[1]
 
     def __post_init__(self) -> None:
-        _check_nonnegative("push.start", self.start)
-        _check_nonnegative("push.duration", self.duration)
-        check_number("push.torque", self.torque_r)
-        check_number("push.torque", self.torque_l)
+        check("push.start", self.start)
+        check("push.duration", self.duration)
+        check("push.torque", [self.torque_r, self.torque_l])
 
     def torque(self, t: float) -> tuple[float, float]:
         """Push torque (N m) at time t (s)."""
         if self.duration > 0.0 and self.start <= t < self.start + self.duration:
             return self.torque_r, self.torque_l
         return 0.0, 0.0
-
-
-def _check_nonnegative(name: str, value: float) -> None:
-    check_number(name, value, 0.0)
 
 
 _FREE, _STUCK = 0, 1
@@ -134,14 +129,12 @@ class Plant:
         params: RobotParams,
         state: PlantState | None = None,
         friction: Friction | None = None,
-        max_torque: float = 0.0,
-        substep: float = 1e-3,
+        max_torque: float = default("robot.max_wheel_torque"),
+        substep: float = default("scenario.integration_step"),
         push: Push | None = None,
     ) -> None:
-        _check_nonnegative("robot.max_wheel_torque", max_torque)
-        _check_nonnegative("scenario.integration_step", substep)
-        if substep <= 0:
-            raise ParameterError("scenario.integration_step", f"must be > 0, got {substep!r}")
+        check("robot.max_wheel_torque", max_torque)
+        check("scenario.integration_step", substep)
         self.params = params
         self.friction = friction or Friction()
         self.max_torque = float(max_torque)

@@ -10,12 +10,11 @@ with Mbar constant (2 x 2, kg m^2) and Vbar skew-symmetric (kg m^2/s).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .errors import ParameterError
+from ..params import check, default
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,29 +32,18 @@ class RobotParams:
         wheel_diameter_inertia: I_m about a wheel diameter (kg m^2), >= 0.
     """
 
-    wheel_radius: float = 0.025
-    half_axle: float = 0.1
-    com_offset: float = 0.05
-    body_mass: float = 3.0
-    wheel_mass: float = 0.01
-    body_inertia: float = 0.0327
-    wheel_inertia: float = 3.125e-6
-    wheel_diameter_inertia: float = 1.575e-6
+    wheel_radius: float = default("robot.wheel_radius")
+    half_axle: float = default("robot.half_axle")
+    com_offset: float = default("robot.com_offset")
+    body_mass: float = default("robot.body_mass")
+    wheel_mass: float = default("robot.wheel_mass")
+    body_inertia: float = default("robot.body_inertia")
+    wheel_inertia: float = default("robot.wheel_inertia")
+    wheel_diameter_inertia: float = default("robot.wheel_diameter_inertia")
 
     def __post_init__(self) -> None:
-        may_be_zero = {"com_offset", "wheel_mass", "wheel_diameter_inertia"}
-        for f in fields(self):
-            value = getattr(self, f.name)
-            name = f"robot.{f.name}"
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(name, f"must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ParameterError(name, f"must be finite, got {value!r}")
-            if f.name in may_be_zero:
-                if value < 0:
-                    raise ParameterError(name, f"must be >= 0, got {value!r}")
-            elif value <= 0:
-                raise ParameterError(name, f"must be > 0, got {value!r}")
+        for f in fields(self):  # each against its parameter's spec (ddmr_formation_ros.params)
+            check(f"robot.{f.name}", getattr(self, f.name))
 
     @property
     def total_mass(self) -> float:

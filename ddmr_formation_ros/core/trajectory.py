@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+from ..params import TRAJECTORY_TYPES, default
 from . import jet as J
 from .errors import ParameterError, check_number
 from .jet import Jet
@@ -50,8 +51,8 @@ class Lissajous:
     amplitude_y: float
     time_scale_x: float
     time_scale_y: float
-    center_x: float = 0.0
-    center_y: float = 0.0
+    center_x: float = default("trajectory.center")[0]
+    center_y: float = default("trajectory.center")[1]
 
     def __post_init__(self) -> None:
         _positive("trajectory.amplitude", self.amplitude_x)
@@ -72,9 +73,9 @@ class Line:
     """A straight line at constant speed: c(s) = start + speed s (cos heading, sin heading)."""
 
     speed: float
-    heading: float = 0.0
-    start_x: float = 0.0
-    start_y: float = 0.0
+    heading: float = default("trajectory.heading")
+    start_x: float = default("trajectory.center")[0]
+    start_y: float = default("trajectory.center")[1]
 
     def __post_init__(self) -> None:
         _positive("trajectory.speed", self.speed)
@@ -99,8 +100,8 @@ class Lemniscate:
 
     amplitude: float
     time_scale: float
-    center_x: float = 0.0
-    center_y: float = 0.0
+    center_x: float = default("trajectory.center")[0]
+    center_y: float = default("trajectory.center")[1]
 
     def __post_init__(self) -> None:
         _positive("trajectory.amplitude", self.amplitude)
@@ -117,16 +118,15 @@ class Lemniscate:
         )
 
 
-TRAJECTORY_TYPES = ("circle", "figure_eight", "line", "lemniscate")
 
 
 def make_trajectory(
     kind: str,
     amplitude: tuple[float, float],
     time_scale: tuple[float, float],
-    center: tuple[float, float] = (0.0, 0.0),
-    speed: float = 0.5,
-    heading: float = 0.0,
+    center: tuple[float, float] = default("trajectory.center"),
+    speed: float = default("trajectory.speed"),
+    heading: float = default("trajectory.heading"),
 ) -> Trajectory:
     """Build a trajectory by name (see TRAJECTORY_TYPES); lengths in m, times in s."""
     if kind in ("circle", "figure_eight"):

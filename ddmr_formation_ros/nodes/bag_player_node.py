@@ -49,7 +49,6 @@ from ..bag.errors import BagError
 from ..bag.player import (
     CLOCK_TOPIC,
     CLOCK_TYPE,
-    PARAMETER_DESCRIPTIONS,
     Keyboard,
     PlaybackClock,
     PlayedTopic,
@@ -59,6 +58,8 @@ from ..bag.player import (
     options_from_parameters,
 )
 from ..bag.reader import open_bag
+from ..core.errors import ParameterError
+from ..params import PLAYER_PARAMETERS
 from ..ros_env import apply_ros_defaults
 from .base import StopRequest
 
@@ -105,7 +106,8 @@ class BagPlayerNode(Node):
             overrides: parameter values that take precedence over ``--ros-args`` (the CLI's).
 
         Raises:
-            BagError: a bad parameter, not a bag, or a selection that cannot be played.
+            ParameterError: a bad parameter.
+            BagError: not a bag, or a selection that cannot be played.
         """
         super().__init__(
             "bag_player_node",
@@ -113,11 +115,11 @@ class BagPlayerNode(Node):
         )
         defaults = PlayOptions().parameters()
         values = {
-            name: self.declare_parameter(
-                name, defaults[name],
-                ParameterDescriptor(description=description, dynamic_typing=True),
+            spec.name: self.declare_parameter(
+                spec.name, defaults[spec.name],
+                ParameterDescriptor(description=spec.description, dynamic_typing=True),
             ).value
-            for name, description in PARAMETER_DESCRIPTIONS.items()
+            for spec in PLAYER_PARAMETERS
         }
         self.options = options_from_parameters(values)
         self.bag = open_bag(self.options.bag)
@@ -337,7 +339,7 @@ def main(args: list[str] | None = None) -> None:
     """Entry point of ``bag_player_node``."""
     try:
         code = run_player(None, args)
-    except BagError as exc:
+    except (BagError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_BAD_INPUT
     sys.exit(code)

@@ -42,7 +42,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from .. import protocol as proto
 from ..bag.errors import BagError
-from ..bag.writer import DEFAULT_CHUNK_SIZE, BagWriter, check_options, qos_yaml
+from ..bag.writer import BagWriter, check_options, qos_yaml
+from ..core.errors import ParameterError
+from ..params import RECORDER_PARAMETERS, check_value
 from ..provenance import check_custom_data
 from ..ros_env import apply_ros_defaults
 from .base import StopRequest
@@ -98,95 +100,56 @@ class _Recorded:
     handle: int | None = None
 
 
+def _plain(value: Any) -> Any:
+    """A parameter value as the schema's check takes it (rclpy gives arrays as array.array)."""
+    return value.tolist() if hasattr(value, "tolist") else value
+
+
+def _custom_data(text: str) -> dict[str, str]:
+    """``bag.custom_data``: the bag's metadata custom_data, a JSON object of strings
+    (:mod:`ddmr_formation_ros.provenance`; ``launch`` sets it); '': none."""
+    name = "bag.custom_data"
+    if not text:
+        return {}
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise ParameterError(name, f"not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ParameterError(name, "must be a JSON object of strings")
+    try:
+        return check_custom_data(data, f"parameter '{name}'")
+    except ValueError as exc:
+        raise BagError(str(exc)) from None
+
+
 class BagRecorderNode(Node):
     """Subscribes to every topic it discovers and writes what arrives into one bag."""
 
     def __init__(self) -> None:
         super().__init__("bag_recorder_node")
-        path = self._param("bag.path", "", "Bag directory to create (must not hold a bag)")
-        exclude = self._param("bag.exclude", "^/rosout$", "Regex of topics not to record")
-        mode = self._param("scenario.time_mode", "lockstep", "lockstep: log time = sim time")
-        max_size = self._number(
-            "bag.max_bag_size", 0,
-            "Start a new bag file once the current one holds this many bytes (0 = no split)",
-        )
-        max_duration = self._number(
-            "bag.max_bag_duration", 0.0,
-            "Start a new bag file for a message this many seconds after the file's first "
-            "(log time; 0 = no split)",
-        )
-        chunk_size = self._number(
-            "bag.chunk_size", DEFAULT_CHUNK_SIZE,
-            "Close and write an MCAP chunk once it holds this many bytes (uncompressed); "
-            "a crash loses at most the chunk being filled",
-        )
-        compression = self._param(
-            "bag.compression", "none", "MCAP chunk compression: none or zstd"
-        )
-        custom = self._custom_data()
-        if not path:
-            raise BagError("parameter 'bag.path' is required (the bag directory to create)")
+        v = {spec.name: check_value(spec, _plain(self.declare_parameter(
+                 spec.name, spec.default,
+                 ParameterDescriptor(description=spec.description, dynamic_typing=True),
+             ).value)) for spec in RECORDER_PARAMETERS}
+        if not v["bag.path"]:
+            raise ParameterError("bag.path", "is required (the bag directory to create)")
         try:
-            self.exclude = re.compile(exclude)
+            self.exclude = re.compile(v["bag.exclude"])
         except re.error as exc:
-            raise BagError(f"parameter 'bag.exclude': not a regular expression: {exc}") from None
-        if mode not in ("lockstep", "realtime"):
-            raise BagError(f"parameter 'scenario.time_mode': must be lockstep or realtime, "
-                           f"got {mode!r}")
-        self.lockstep = mode == "lockstep"
-        check_options(max_size, max_duration, chunk_size, compression,
-                      label=lambda name: f"parameter 'bag.{name}'")
-        self.bag = BagWriter(path, max_bag_size=max_size, max_bag_duration=max_duration,
-                             chunk_size=chunk_size, compression=compression,
-                             custom_data=custom)
+            raise ParameterError("bag.exclude", f"not a regular expression: {exc}") from None
+        self.lockstep = v["scenario.time_mode"] == "lockstep"
+        options = {name: v[f"bag.{name}"] for name in (
+            "max_bag_size", "max_bag_duration", "chunk_size", "compression")}
+        check_options(**options, label=lambda name: f"parameter 'bag.{name}'")
+        self.bag = BagWriter(v["bag.path"], **options,
+                             custom_data=_custom_data(v["bag.custom_data"]))
         self.subs: dict[str, object] = {}
         self._takers: list[tuple[Callable, type, _Recorded]] = []
         self.clock_ns = 0
         self.received = 0
         self.last_receipt = time.monotonic()
         self.discover()
-
-    def _param(self, name: str, default: str, description: str) -> str:
-        """Declare a string parameter; any other type is refused by name (one line)."""
-        descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
-        value = self.declare_parameter(name, default, descriptor).value
-        if not isinstance(value, str):
-            raise BagError(f"parameter '{name}': must be a string, got {value!r}")
-        return value
-
-    def _custom_data(self) -> dict[str, str]:
-        """``bag.custom_data``: the bag's metadata custom_data, a JSON object of strings
-        (:mod:`ddmr_formation_ros.provenance`; ``launch`` sets it); empty: none."""
-        name = "bag.custom_data"
-        text = self._param(name, "", "The bag's metadata custom_data: a JSON object of "
-                           "strings (scenario, parameters, seed, version, command)")
-        if not text:
-            return {}
-        try:
-            data = json.loads(text)
-        except ValueError as exc:
-            raise BagError(f"parameter '{name}': not JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise BagError(f"parameter '{name}': must be a JSON object of strings")
-        try:
-            return check_custom_data(data, f"parameter '{name}'")
-        except ValueError as exc:
-            raise BagError(str(exc)) from None
-
-    def _number(self, name: str, default: int | float, description: str) -> Any:
-        """Declare a numeric parameter; 3 is accepted for 3.0 and 1e6 for 1000000.
-
-        Any other type is returned as is, for :func:`check_options` to reject by name.
-        """
-        descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
-        value = self.declare_parameter(name, default, descriptor).value
-        if isinstance(value, bool):
-            return value
-        if isinstance(default, float) and isinstance(value, int):
-            return float(value)
-        if isinstance(default, int) and isinstance(value, float) and value.is_integer():
-            return int(value)
-        return value
 
     def discover(self) -> None:
         """Subscribe to every new topic that has a publisher."""
@@ -279,7 +242,7 @@ def _main(args: list[str] | None) -> None:
     stop = StopRequest()
     try:
         node = BagRecorderNode()
-    except BagError as exc:
+    except (BagError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         rclpy.shutdown()
         sys.exit(EXIT_BAD_INPUT)

@@ -126,7 +126,7 @@ def test_recorder_rejects_bad_bag_options(tmp_path: Path) -> None:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=REPO,
                            stdin=subprocess.DEVNULL)
         assert r.returncode == 2, r.stderr
-        assert "parameter 'bag.compression' must be one of none, zstd" in r.stderr
+        assert "parameter 'bag.compression': must be one of none, zstd" in r.stderr
         assert not Path(marker).exists()
     finally:
         kill_all(marker)

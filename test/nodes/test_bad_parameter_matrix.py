@@ -20,6 +20,7 @@ default; a required thing missing (the robot namespace, the recorder's bag.path)
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -31,7 +32,6 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from support import CLI, REPO
 
-from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.player import PlayOptions, options_from_parameters
 from ddmr_formation_ros.core.errors import ParameterError
 from ddmr_formation_ros.nodes.base import NodeStartError
@@ -307,7 +307,7 @@ def test_recorder_refuses_a_bad_parameter(default_context, tmp_path, name, text)
 
     default_context("-p", f"bag.path:={tmp_path / 'bag'}", "-p", f"{name}:={text}",
                     "--disable-rosout-logs")
-    with pytest.raises(BagError, match=name.replace(".", r"\.")):
+    with pytest.raises(ParameterError, match=rf"^parameter '{re.escape(name)}': "):
         BagRecorderNode()
     assert not (tmp_path / "bag").exists()
 
@@ -320,7 +320,7 @@ def test_recorder_refuses_a_string_parameter_of_the_wrong_type(default_context, 
     if name != "bag.path":
         args += ["-p", f"bag.path:={tmp_path / 'bag'}"]
     default_context(*args, "--disable-rosout-logs")
-    with pytest.raises(BagError, match=name.replace(".", r"\.")):
+    with pytest.raises(ParameterError, match=rf"^parameter '{re.escape(name)}': "):
         BagRecorderNode()
 
 
@@ -328,7 +328,7 @@ def test_recorder_without_a_bag_path_is_refused(default_context):
     from ddmr_formation_ros.nodes.bag_recorder_node import BagRecorderNode
 
     default_context("--disable-rosout-logs")
-    with pytest.raises(BagError, match=r"bag\.path"):
+    with pytest.raises(ParameterError, match=r"^parameter 'bag\.path': is required"):
         BagRecorderNode()
 
 
@@ -346,7 +346,7 @@ def test_player_refuses_a_bad_parameter(name, value, named):
     """The player's options (options_from_parameters, what bag_player_node validates with):
     every refusal names the parameter (out-of-range ones also the CLI option)."""
     values = {**PlayOptions().parameters(), "bag.path": "/nonexistent", name: value}
-    with pytest.raises(BagError, match=name.replace(".", r"\.")):
+    with pytest.raises(ParameterError, match=rf"^parameter '{re.escape(name)}': "):
         options_from_parameters(values)
 
 
@@ -354,7 +354,7 @@ def test_player_in_process_refuses_a_bad_rate(default_context):
     from ddmr_formation_ros.nodes.bag_player_node import BagPlayerNode
 
     default_context("--disable-rosout-logs")
-    with pytest.raises(BagError, match=r"play\.rate"):
+    with pytest.raises(ParameterError, match=r"^parameter 'play\.rate': must be a number"):
         BagPlayerNode({"bag.path": "/nonexistent", "play.rate": "fast"})
 
 

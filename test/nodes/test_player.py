@@ -43,6 +43,7 @@ from ddmr_formation_ros.bag.player import (
     parse_remaps,
 )
 from ddmr_formation_ros.bag.reader import open_bag
+from ddmr_formation_ros.core.errors import ParameterError
 from ddmr_formation_ros.protocol import LOCKSTEP_QOS
 
 BAG_SECONDS = 2.0
@@ -200,11 +201,13 @@ def test_remaps_and_bad_options():
             parse_remaps([bad])
     with pytest.raises(BagError, match="already remapped"):
         parse_remaps(["/a:=/b", "/a:=/c"])
-    for bad in ({"rate": 0.0}, {"rate": -1.0}, {"rate": float("nan")}, {"start_offset": -1.0},
-                {"clock_hz": -5.0}, {"regex": "("}, {"wait_for_subscribers": -1.0}):
-        with pytest.raises(BagError):
+    for bad, name in (({"rate": 0.0}, "rate"), ({"rate": -1.0}, "rate"),
+                      ({"rate": float("nan")}, "rate"), ({"start_offset": -1.0}, "start_offset"),
+                      ({"clock_hz": -5.0}, "clock"), ({"regex": "("}, "regex"),
+                      ({"wait_for_subscribers": -1.0}, "wait_for_subscribers")):
+        with pytest.raises(ParameterError, match=rf"^parameter 'play\.{name}': "):
             PlayOptions(bag="x", **bad).check()
-    with pytest.raises(BagError, match=r"play\.rate"):
+    with pytest.raises(ParameterError, match=r"^parameter 'play\.rate': must be a number"):
         options_from_parameters({"bag.path": "x", "play.rate": "fast"})
     got = options_from_parameters({"bag.path": "x", "play.rate": 5, "play.topics": "/a",
                                    "play.remap": ["/a:=/b"], "play.exclude_topics": []})
@@ -255,8 +258,8 @@ def test_plan_selects_remaps_and_reads_qos(source):
         (["{tmp}/missing"], "no such bag"),
         (["{tmp}"], "not a rosbag2 bag"),
         (["{src}", "--topics", "/robot1/odom", "/nope"], "no topic /nope"),
-        (["{src}", "--rate", "0"], "rate must be a number > 0"),
-        (["{src}", "--rate", "-2"], "rate must be a number > 0"),
+        (["{src}", "--rate", "0"], "parameter 'play.rate': must be > 0, got 0.0"),
+        (["{src}", "--rate", "-2"], "parameter 'play.rate': must be > 0, got -2.0"),
         (["{src}", "--remap", "/robot1/odom"], "expected OLD:=NEW"),
         (["{src}", "--remap", "/nope:=/x"], "/nope is not in the bag"),
     ],
