@@ -41,13 +41,10 @@ from __future__ import annotations
 
 import math
 import os
-import sys
-import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,6 +57,7 @@ from . import wire
 from .bag.errors import BagError
 from .bag.reader import RobotRun, open_bag, read_run
 from .core.metrics import wrap_angle
+from .progress import StageProgress
 from .provenance import read_custom_data
 
 __all__ = [
@@ -869,54 +867,6 @@ def figure_formation(data: PlotData, split: Split) -> Figure:
 # ---------------------------------------------------------------------------------- output
 
 
-class _Progress:
-    """One status line on stderr, shown only once the job has taken longer than ``delay``."""
-
-    def __init__(self, enabled: bool, stream: TextIO | None = None, delay: float = 1.0) -> None:
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.tty = self.stream.isatty()
-        self.delay = delay
-        self.start = time.perf_counter()
-        self.current = ""
-        self.shown = False
-        self.lock = threading.Lock()
-        self.timer = threading.Timer(delay, self._late) if enabled else None
-        if self.timer is not None:
-            self.timer.daemon = True
-            self.timer.start()
-
-    def _emit(self, text: str) -> None:
-        if self.tty:
-            self.stream.write("\r" + text.ljust(72))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
-        self.shown = True
-
-    def _late(self) -> None:
-        with self.lock:
-            if self.current and not self.shown:
-                self._emit(self.current)
-
-    def stage(self, text: str) -> None:
-        """Report the step under way."""
-        with self.lock:
-            self.current = f"plot: {text}"
-            if self.enabled and (self.shown or time.perf_counter() - self.start > self.delay):
-                self._emit(self.current)
-
-    def done(self) -> None:
-        """Stop the timer; end the line on a terminal."""
-        with self.lock:
-            if self.timer is not None:
-                self.timer.cancel()
-            if self.shown and self.tty:
-                self.stream.write("\n")
-                self.stream.flush()
-            self.enabled = False
-
-
 def _prepare_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise PlotError(f"{out}: exists and is not a directory")
@@ -927,7 +877,7 @@ def _prepare_out(out: Path) -> None:
 
 
 def write_figures(
-    data: PlotData, out: str | os.PathLike[str], progress: _Progress | None = None
+    data: PlotData, out: str | os.PathLike[str], progress: StageProgress | None = None
 ) -> list[Path]:
     """Write the five figures of ``data`` into directory ``out``; return their paths.
 
@@ -979,7 +929,7 @@ def plot_bag(
     out_dir = Path(out)
     if out_dir.exists() and not out_dir.is_dir():  # refuse before the (slow) read
         raise PlotError(f"{out_dir}: exists and is not a directory")
-    progress = _Progress(show_progress)
+    progress = StageProgress("plot", show_progress)
     try:
         progress.stage(f"reading {bag}")
         data = load_plot_data(bag, wheel_radius, half_axle)

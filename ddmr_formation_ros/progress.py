@@ -1,11 +1,22 @@
-"""A progress line for long runs: sim time, percent, and speed against the wall clock; or, for
-a batch of runs (:class:`RunProgress`), runs done, rate and the expected time left."""
+"""The progress lines of the package, on stderr: for a run, sim time, percent and speed against
+the wall clock (:class:`Progress`); for a batch of runs, runs done, rate and the expected time
+left (:class:`RunProgress`); for a job of stages, the stage under way (:class:`StageProgress`).
+
+On a terminal the line is redrawn in place; otherwise each line is printed on its own.
+"""
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from typing import TextIO
+
+
+def _emit(stream: TextIO, tty: bool, text: str) -> None:
+    """Write one progress line: redrawn in place on a terminal, else a line of its own."""
+    stream.write("\r" + text.ljust(72) if tty else text + "\n")
+    stream.flush()
 
 
 class Progress:
@@ -41,12 +52,7 @@ class Progress:
                 return
             self._last_decile = decile
         self._last_print = now
-        text = self.text(t, frac, now - self.start)
-        if self.tty:
-            self.stream.write("\r" + text.ljust(70))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
+        _emit(self.stream, self.tty, self.text(t, frac, now - self.start))
 
     def text(self, t: float, frac: float, wall: float) -> str:
         """The line for progress t of total (fraction frac) after wall seconds."""
@@ -71,6 +77,55 @@ class RunProgress(Progress):
             left = wall / t * (self.total - t)
             line += f", {60.0 * t / wall:.1f} runs/min, about {_duration(left)} left"
         return line
+
+
+class StageProgress:
+    """``label: stage`` on stderr, shown only once the job has taken longer than ``delay`` (s).
+
+    A timer thread shows the current stage when the delay passes during a long stage.
+    """
+
+    def __init__(self, label: str, enabled: bool, stream: TextIO | None = None,
+                 delay: float = 1.0) -> None:
+        self.label = label
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = self.stream.isatty()
+        self.delay = delay
+        self.start = time.perf_counter()
+        self.current = ""
+        self.shown = False
+        self.lock = threading.Lock()
+        self.timer = threading.Timer(delay, self._late) if enabled else None
+        if self.timer is not None:
+            self.timer.daemon = True
+            self.timer.start()
+
+    def _emit(self, text: str) -> None:
+        _emit(self.stream, self.tty, text)
+        self.shown = True
+
+    def _late(self) -> None:
+        with self.lock:
+            if self.current and not self.shown:
+                self._emit(self.current)
+
+    def stage(self, text: str) -> None:
+        """Report the step under way."""
+        with self.lock:
+            self.current = f"{self.label}: {text}"
+            if self.enabled and (self.shown or time.perf_counter() - self.start > self.delay):
+                self._emit(self.current)
+
+    def done(self) -> None:
+        """Stop the timer; end the line on a terminal."""
+        with self.lock:
+            if self.timer is not None:
+                self.timer.cancel()
+            if self.shown and self.tty:
+                self.stream.write("\n")
+                self.stream.flush()
+            self.enabled = False
 
 
 def _duration(seconds: float) -> str:

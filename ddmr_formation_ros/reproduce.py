@@ -60,6 +60,7 @@ from typing import TYPE_CHECKING, Any
 
 from .analysis import PushFigures
 from .core.metrics import EFFORT_COLUMNS, SMOOTH_AFTER, Metrics, RobotMetrics, format_value
+from .exit_codes import EXIT_FAILED
 from .provenance import custom_data, package_version
 from .scenarios import (
     MAIN_SCENARIOS,
@@ -107,9 +108,8 @@ OUT_LABEL = "<out>"
 """How the report names the output directory (never by its path)."""
 ATTEMPTS = 3
 """Runs of a scenario before an incomplete recording (the recorder lost messages) is a
-failure: a complete lockstep recording is always the same, so running again is safe."""
-EXIT_INCOMPLETE = 1
-"""Exit status when a recording stays incomplete (as for a failed node)."""
+failure: a complete lockstep recording is always the same, so running again is safe (it
+then exits with EXIT_FAILED, as for a failed node)."""
 SEED_FILES = ("runs.csv", "summary.json", "summary.md", "boxplot.png")
 """What reproduce keeps of a scenario's seed sweep, in OUT/seeds/<scenario>/."""
 SETTLED_FIELDS = ("mse_x_settled", "mse_y_settled")
@@ -1011,7 +1011,7 @@ def reproduce(
                            + ("; running it again" if attempt < ATTEMPTS else ""))
             if failure:
                 return _fail(plan.name, f"incomplete recording after {ATTEMPTS} attempts: "
-                             f"{failure}", EXIT_INCOMPLETE, logs, out, options.out)
+                             f"{failure}", EXIT_FAILED, logs, out, options.out)
             messages = sum(counts.values())
             _say(show, f"{label}: metrics and figures")
             run = read_run(bag)

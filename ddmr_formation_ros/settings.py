@@ -521,7 +521,7 @@ def config_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         candidates.append(Path(get_package_share_directory("ddmr_formation_ros")) / "config")
-    except Exception:
+    except (ImportError, LookupError, OSError, ValueError):  # no ament (index), not installed
         pass
     import sys
 

@@ -290,7 +290,7 @@ def offered_qos_profiles(path: str | Path) -> dict[str, list[Mapping[str, Any]]]
     """
     path = Path(path)
     out: dict[str, list[Mapping[str, Any]]] = {}
-    with suppress(Exception):
+    with suppress(Exception):  # any unreadable record (YAML, MCAP, keys): no profiles
         if path.is_dir():
             doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
             info = doc["rosbag2_bagfile_information"]
@@ -505,7 +505,7 @@ class Keyboard:
 
     def __enter__(self) -> Keyboard:
         """Switch the terminal on stdin to cbreak mode, if stdin is one."""
-        with suppress(Exception):
+        with suppress(Exception):  # stdin may be anything (closed, replaced): no keyboard
             if sys.stdin is not None and sys.stdin.isatty():
                 import termios
                 import tty
@@ -541,7 +541,7 @@ class Keyboard:
         if self._saved is not None:
             import termios
 
-            with suppress(Exception):
+            with suppress(Exception):  # the terminal may be gone: nothing to restore
                 termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
             self._saved = None
         self.active = False

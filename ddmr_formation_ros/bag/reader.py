@@ -13,6 +13,7 @@ import heapq
 import math
 import os
 import re
+import struct
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -536,7 +537,7 @@ def _read_run_records(path: Path) -> RunData:
             robot, kind = handlers[topic]
             try:
                 stamp = wire.read_stamp(raw)
-            except Exception:
+            except struct.error:  # too short to hold a stamp: not a sample
                 continue
             try:
                 if kind == "actual":

@@ -251,7 +251,7 @@ def _records(f: io.BufferedReader, end: int) -> Iterator[object]:
         if isinstance(record, Chunk):
             try:
                 inner = breakup_chunk(record)
-            except Exception as err:
+            except Exception as err:  # decompressors and the parser raise many types
                 raise _Damaged(f"a chunk does not decompress or parse ({err})") from None
             yield from inner
         else:

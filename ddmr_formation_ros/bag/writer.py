@@ -216,7 +216,7 @@ def message_definition(msgtype: str) -> str:
         pass
     try:
         text, _ = _typestore().generate_msgdef(msgtype, ros_version=2)
-    except Exception as err:
+    except Exception as err:  # rosbags raises several types (its own, KeyError) for one
         raise BagError(f"unknown message type {msgtype!r}: {err}") from None
     return text
 
@@ -230,7 +230,7 @@ def type_hash(msgtype: str) -> str:
     """
     try:
         return _typestore().hash_rihs01(msgtype)
-    except Exception as err:
+    except Exception as err:  # rosbags raises several types (its own, KeyError) for one
         raise BagError(f"unknown message type {msgtype!r}: {err}") from None
 
 
@@ -322,7 +322,7 @@ def _parse_qos(topic: str, text: str | None) -> list[Qos]:
         if not isinstance(loaded, list):
             raise TypeError("not a YAML list")
         return parse_qos(loaded)
-    except Exception as err:
+    except Exception as err:  # parse_qos raises many types for a malformed profile
         raise BagError(
             f"{topic}: offered_qos_profiles is not a list of QoS profiles "
             f"({type(err).__name__}: {err})"

@@ -13,10 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED
 from .errors import CliError
-
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
 
 # Further subcommands, one module each under cli/, each with ``register(subparsers)`` that adds
 # its parser and sets ``func`` (a function of the parsed args returning the exit status).
@@ -311,7 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (ParameterError, BagError, CliError) as exc:
         print(f"ddmr-formation {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"ddmr-formation {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

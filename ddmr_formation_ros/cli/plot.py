@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-EXIT_USAGE = 2
+from ..exit_codes import EXIT_BAD_INPUT
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
@@ -23,7 +23,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
                          wheel_radius=args.wheel_radius, half_axle=args.half_axle)
     except PlotError as exc:
         print(f"ddmr-formation plot: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_BAD_INPUT
     for path in paths:
         print(path)
     return 0

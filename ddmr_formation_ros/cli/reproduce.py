@@ -14,7 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-EXIT_USAGE = 2
+from ..exit_codes import EXIT_BAD_INPUT
+
 DEFAULT_OUT = "runs/reproduce"
 
 
@@ -38,7 +39,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         code = reproduce(options)
     except ReproduceError as exc:
         print(f"ddmr-formation reproduce: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_BAD_INPUT
     if code == 0:
         print(Path(args.out) / "REPORT.md")
     return code

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..bag.writer import LOG_DIR_NAME, bag_directory
+from ..exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from ..progress import Progress
 from ..ros_env import apply_ros_defaults
 from ..settings import Settings
@@ -28,7 +29,6 @@ from ..view.process import wait_ready
 from .graph import HELPERS, graph_nodes
 from .supervisor import Child, Supervisor
 
-EXIT_OK, EXIT_NODE_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 _TIME_KEEPERS = ("formation_planner_node", "formation_container")
 PROGRESS_PREFIX = "progress t="
 
@@ -171,14 +171,14 @@ def launch(
                 print("launch: stopping the other nodes", file=sys.stderr, flush=True)
                 sup.stop([c for c in workers + viewers if c is not failed])
                 sup.stop(recorders, grace=10.0)
-                return result(EXIT_NODE_FAILED, reason)
+                return result(EXIT_FAILED, reason)
             sup.stop(viewers)
             sup.stop(recorders, grace=30.0)
             bad = [c for c in recorders if c.returncode != 0]
             if bad:
                 reason = f"node {bad[0].spec.label} {bad[0].describe_exit()}: {bad[0].last_error()}"
                 print(f"launch: {reason}", file=sys.stderr, flush=True)
-                return result(EXIT_NODE_FAILED, reason)
+                return result(EXIT_FAILED, reason)
             return result(EXIT_OK)
         except _Interrupted:
             progress.done()

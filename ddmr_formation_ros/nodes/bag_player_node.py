@@ -59,11 +59,10 @@ from ..bag.player import (
 )
 from ..bag.reader import open_bag
 from ..core.errors import ParameterError
+from ..exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
 from ..params import PLAYER_PARAMETERS
 from ..ros_env import apply_ros_defaults
 from .base import StopRequest
-
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 
 _SPIN_EVERY = 0.02
 """Serve services at least this often (s), even while catching up on due messages."""
@@ -330,7 +329,7 @@ def run_player(options: PlayOptions | None = None, args: list[str] | None = None
             executor.shutdown()
         if node is not None:
             node.destroy_node()
-        with suppress(Exception):
+        with suppress(Exception):  # rclpy raises its RCLError if already shut down
             rclpy.shutdown()
         stop.restore()
 

@@ -44,6 +44,7 @@ from .. import protocol as proto
 from ..bag.errors import BagError
 from ..bag.writer import BagWriter, check_options, qos_yaml
 from ..core.errors import ParameterError
+from ..exit_codes import EXIT_BAD_INPUT, EXIT_OK
 from ..params import RECORDER_PARAMETERS, check_value
 from ..provenance import check_custom_data
 from ..ros_env import apply_ros_defaults
@@ -64,7 +65,6 @@ _STAMP_OFFSET = {
     "visualization_msgs/msg/MarkerArray": 8,
     "tf2_msgs/msg/TFMessage": 8,
 }
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 _DRAIN_MAX = 5.0
 """After a stop request, the longest the recorder goes on taking delivered messages (s)."""
 

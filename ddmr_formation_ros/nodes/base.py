@@ -37,6 +37,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from .. import protocol as proto
 from ..core.errors import ParameterError
+from ..exit_codes import EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TIMEOUT  # noqa: F401
 from ..ros_env import apply_ros_defaults
 from ..settings import (
     DOUBLE,
@@ -50,8 +51,6 @@ from ..settings import (
     unused_gain_note,
 )
 from .rejects import RejectLog
-
-EXIT_OK, EXIT_BAD_INPUT, EXIT_TIMEOUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 
 class NodeStartError(Exception):

@@ -35,6 +35,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from ..bag.errors import BagError
 from ..bag.writer import message_definition
+from ..exit_codes import EXIT_BAD_INPUT, EXIT_OK
 from ..nodes.bag_recorder_node import message_class
 from ..nodes.base import StopRequest
 from ..ros_env import apply_ros_defaults
@@ -46,7 +47,6 @@ DISCOVERY_PERIOD = 0.5
 """How often the graph is looked at for new topics (s)."""
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 _BEST_EFFORT = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
