@@ -15,6 +15,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..exit_codes import EXIT_FAILED
+from .common import add_command
+
 __all__ = ["cmd_export", "cmd_info", "register"]
 
 
@@ -50,21 +53,32 @@ def cmd_export(args: argparse.Namespace) -> int:
     if result.short:
         print(f"ddmr-formation export: error: {args.bag}: fewer messages than the bag says it "
               f"holds: {', '.join(result.short)}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     return 0
 
 
 def register(subparsers: Any) -> None:
     """Add the ``info`` and ``export`` subcommands to the ``ddmr-formation`` parser."""
-    p = subparsers.add_parser("info", help="what a bag holds (like ros2 bag info)")
+    p = add_command(
+        subparsers, "info", func=cmd_info, help="what a bag holds (like ros2 bag info)",
+        description="Describe a bag as ros2 bag info does (files, size, storage, times, "
+        "message counts, topics), from metadata.yaml or the MCAP summary, then its "
+        "custom_data (scenario, seed, version, command).",
+        examples=("runs/circle", "runs/circle/circle_0.mcap --json"),
+    )
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.set_defaults(func=cmd_info)
 
-    p = subparsers.add_parser("export", help="export a bag's topics to CSV, one file per topic")
+    p = add_command(
+        subparsers, "export", func=cmd_export,
+        help="export a bag's topics to CSV, one file per topic",
+        description="Write one CSV file per topic of BAG into a new directory (a topic that "
+        "cannot be decoded is named on stderr and left out).",
+        examples=("runs/circle --csv csv/circle",
+                  "runs/circle --csv csv/odom --topics /robot1/odom /robot2/odom"),
+    )
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("--csv", required=True, metavar="DIR",
                    help="directory to create for the CSV files (must not exist or be empty)")
     p.add_argument("--topics", nargs="+", metavar="T",
                    help="only these topics (default: every topic)")
-    p.set_defaults(func=cmd_export)

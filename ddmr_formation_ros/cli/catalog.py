@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .common import add_command
+
 __all__ = ["cmd_params", "cmd_scenarios", "first_comment", "register"]
 
 
@@ -51,10 +53,16 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``scenarios`` and ``params`` subcommands to ``ddmr-formation``."""
-    p = subparsers.add_parser("scenarios", help="list the shipped scenarios")
-    p.set_defaults(func=cmd_scenarios)
-
-    p = subparsers.add_parser(
-        "params", help="print a scenario's parameter file, described, ready for --config")
+    add_command(
+        subparsers, "scenarios", func=cmd_scenarios, help="list the shipped scenarios",
+        description="List the scenarios shipped in config/, one line each: the name and the "
+        "first comment line of its file.", examples=("",),
+    )
+    p = add_command(
+        subparsers, "params", func=cmd_params,
+        help="print a scenario's parameter file, described, ready for --config",
+        description="Print the resolved parameter file of SCENARIO, every parameter with its "
+        "description as a comment: edit it and run it with --config.",
+        examples=("circle > mine.yaml",),
+    )
     p.add_argument("scenario", help="a shipped scenario (see `ddmr-formation scenarios`)")
-    p.set_defaults(func=cmd_params)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .common import add_command
 from .errors import CliError
 from .view import add_view_option, checked_address
 
@@ -54,13 +55,16 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``play`` subcommand to ``ddmr-formation``."""
-    p = subparsers.add_parser(
-        "play",
+    p = add_command(
+        subparsers, "play", func=cmd_play,
         help="replay a bag on its topics (recorded bytes, timing and QoS), like ros2 bag play",
         description="Publish the messages of BAG unchanged, with their recorded timing divided "
         "by --rate and the QoS their publishers offered. Topic names are exact unless the "
         "option says regex. Put BAG first: --topics, --exclude-topics and --remap take "
-        "several values.",
+        "several values. Each option sets the bag_player_node parameter of its name "
+        "(docs/parameters.md).",
+        examples=("runs/circle --rate 5 --clock",
+                  "runs/circle --topics /robot1/odom /clock --loop --view"),
     )
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("-r", "--rate", type=float, default=1.0,
@@ -89,4 +93,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="before playing, wait up to S seconds until every topic has a "
                    "subscriber (default 0: do not wait, like ros2 bag play)")
     add_view_option(p)
-    p.set_defaults(func=cmd_play)

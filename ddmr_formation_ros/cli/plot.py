@@ -12,6 +12,7 @@ import argparse
 import sys
 
 from ..exit_codes import EXIT_BAD_INPUT
+from .common import add_command
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
@@ -31,11 +32,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``plot`` subcommand to ``ddmr-formation``."""
-    p = subparsers.add_parser(
-        "plot",
+    p = add_command(
+        subparsers, "plot", func=cmd_plot,
         help="figures of a bag as PNG: paths, tracking errors, wheel speeds, torques, formation",
         description="Write paths.png, tracking_errors.png, wheel_speeds.png, torques.png and "
         "formation.png of a recorded run into DIR (only these five files are replaced).",
+        examples=("runs/circle -o figures/circle",),
     )
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("-o", "--out", required=True, metavar="DIR",
@@ -46,4 +48,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--half-axle", type=float, metavar="B",
                    help="half axle length b (m), likewise")
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    p.set_defaults(func=cmd_plot)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from .common import add_command
+
 
 def cmd_reindex(args: argparse.Namespace) -> int:
     """Reindex the bag; print a line per file and one for the metadata. Exit 0."""
@@ -22,8 +24,9 @@ def cmd_reindex(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``reindex`` subcommand."""
-    p = subparsers.add_parser(
-        "reindex",
+    p = add_command(
+        subparsers, "reindex", func=cmd_reindex,
+        examples=("runs/circle", "runs/crashed --no-backup"),
         help="rebuild a bag's metadata.yaml from its MCAP files; recover a recorder's crash",
         description=(
             "Rebuild metadata.yaml from the MCAP files of BAG (like ros2 bag reindex) and "
@@ -35,4 +38,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("bag", help="bag directory")
     p.add_argument("--no-backup", action="store_true",
                    help="do not keep the originals of recovered files as <file>.orig")
-    p.set_defaults(func=cmd_reindex)

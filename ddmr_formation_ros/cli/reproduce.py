@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ..exit_codes import EXIT_BAD_INPUT
+from .common import add_command
 
 DEFAULT_OUT = "runs/reproduce"
 
@@ -49,8 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``reproduce`` subcommand to ``ddmr-formation``."""
     from ..scenarios import MAIN_SCENARIOS, OPTIONAL_SCENARIOS
 
-    p = subparsers.add_parser(
-        "reproduce",
+    p = add_command(
+        subparsers, "reproduce", func=cmd_reproduce,
+        examples=("--out runs/reproduce", "--scenarios circle,eight --duration 20 --quiet"),
         help="run the paper's scenarios through the graph; bags, figures and REPORT.md",
         description="Run circle, circle_disturbed, eight and eight_disturbed (and the optional "
         f"scenarios shipped: {', '.join(OPTIONAL_SCENARIOS)}) through the ROS 2 graph in "
@@ -75,4 +77,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "1..N on the offline core (the sweep machinery, not N graph runs): the "
                    "report gains every robot's mean MSE and its 95 %% interval")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.set_defaults(func=cmd_reproduce)

@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from .common import add_command
 from .errors import CliError
 
 
@@ -100,15 +101,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``sweep`` subcommand."""
-    p = subparsers.add_parser(
-        "sweep",
+    p = add_command(
+        subparsers, "sweep", func=cmd_sweep,
+        examples=("--scenario eight_disturbed --seeds 20 --out runs/sweep",
+                  "--scenario circle --grid controller.kp=400,900 --grid controller.kd=30,60 "
+                  "--duration 20 --out runs/grid",
+                  "--scenario eight_disturbed --seeds 100 --scheduler tcp://HOST:8786 "
+                  "--out runs/big"),
         help="Monte Carlo and parameter sweeps of the offline core, on this machine or a "
              "Dask cluster",
         description=(
             "Run every combination of seed (noise.seed) and --grid values through the offline "
             "core on Dask: a LocalCluster with one worker process per core, or the cluster of "
             "--scheduler. Writes DIR/runs.csv (a row per run and robot), DIR/summary.json "
-            "(per grid point, robot and figure: mean, std, min, max, 95 %% CI of the mean, n), "
+            "(per grid point, robot and figure: mean, std, min, max, 95 % CI of the mean, n), "
             "DIR/summary.md (its MSE rows as a table), "
             "DIR/boxplot.png and, for a two-parameter grid, DIR/heatmap.png. Ctrl-C keeps the "
             "finished runs; --resume completes the sweep."
@@ -140,4 +146,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="complete an interrupted sweep in DIR: skip the runs already there")
     p.add_argument("--out", required=True, metavar="DIR", help="directory of the results")
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    p.set_defaults(func=cmd_sweep)

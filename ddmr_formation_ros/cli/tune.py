@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .common import add_command
+
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Run the study; print where it wrote. Exit 0."""
@@ -22,8 +24,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``tune`` subcommand."""
-    p = subparsers.add_parser(
-        "tune",
+    p = add_command(
+        subparsers, "tune", func=cmd_tune, examples=("--out runs/tuning",),
         help="the controller tuning study: tracking against smoothness over a grid of gains",
         description=(
             "Run the offline core over a grid of gains (K, kp, kd): the undisturbed whole-run "
@@ -34,4 +36,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, help="directory for tuning.csv and tuning.png")
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    p.set_defaults(func=cmd_tune)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 
 from ..view.address import DEFAULT_HOST, DEFAULT_PORT, AddressError, ViewAddress, parse_address
+from .common import add_command
 from .errors import CliError
 
 _DEFAULT = f"{DEFAULT_HOST}:{DEFAULT_PORT}"
@@ -45,8 +46,8 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``view`` subcommand to ``ddmr-formation``."""
-    p = subparsers.add_parser(
-        "view",
+    p = add_command(
+        subparsers, "view", func=cmd_view, examples=("", "0.0.0.0:8765"),
         help="serve every topic of the ROS domain live to Foxglove clients (like foxglove_bridge)",
         description="Join the graph on ROS_DOMAIN_ID and forward every topic's serialized "
         "messages (CDR, ros2msg schemas) to the Foxglove/Lichtblick clients connected over "
@@ -55,4 +56,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("address", nargs="?", default=None, metavar="[HOST:]PORT",
                    help=f"where to listen (default {_DEFAULT}; a PORT alone listens on "
                    f"{DEFAULT_HOST})")
-    p.set_defaults(func=cmd_view)
