@@ -55,12 +55,10 @@ $(STAMP): requirements.txt requirements-dev.txt constraints.txt setup.py setup.c
 	  && $(CMAKE) --build $(TF2_MSGS_BUILD) -j 2 && $(CMAKE) --install $(TF2_MSGS_BUILD) \
 	) > $(TF2_MSGS_BUILD)/build.log 2>&1 || { tail -n 40 $(TF2_MSGS_BUILD)/build.log; exit 1; }
 	@$(VENV)/bin/python -c "from tf2_msgs.msg import TFMessage"
-	@# An editable install does not install data_files: expose the ament index marker,
-	@# package.xml and config/ from the source tree, so get_package_share_directory() works.
-	@mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/ddmr_formation_ros
-	@touch $(VENV)/share/ament_index/resource_index/packages/ddmr_formation_ros
-	@ln -sfn $(CURDIR)/package.xml $(VENV)/share/ddmr_formation_ros/package.xml
-	@ln -sfn $(CURDIR)/config $(VENV)/share/ddmr_formation_ros/config
+	@# An editable install does not install data_files, nor the executables where ros2 run
+	@# looks: make the venv an ament prefix of the package (the ament index marker, package.xml
+	@# and config/ linked from the source tree, lib/ddmr_formation_ros/<node> launchers).
+	@$(VENV)/bin/python -m ddmr_formation_ros.ament_prefix $(VENV_ABS) $(CURDIR) > /dev/null
 	@touch $(VENV)/COLCON_IGNORE
 	@touch $@
 

@@ -138,3 +138,71 @@ def test_colcon_build_installs_executables_and_config(tmp_path: Path) -> None:
                          timeout=60, stdin=subprocess.DEVNULL)
     assert bad.returncode == 2
     assert "robot.body_mass" in bad.stderr
+
+
+# ----------------------------------------------------------- ros2 run with the venv (make venv)
+def _executable_paths(prefix: str, package: str) -> list[str]:
+    """ros2pkg.api.get_executable_paths (what `ros2 run` and `ros2 pkg executables` use):
+    the executable files under ``<prefix>/lib/<package>/``, hidden folders skipped."""
+    paths = []
+    for dirpath, dirnames, filenames in os.walk(os.path.join(prefix, "lib", package)):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        for filename in sorted(filenames):
+            path = os.path.join(dirpath, filename)
+            if os.access(path, os.X_OK):
+                paths.append(path)
+    return paths
+
+
+def _prefix_of(package: str, ament_prefix_path: str) -> str:
+    """ros2 pkg prefix: the first prefix on the path with the package's ament index marker."""
+    from ament_index_python.packages import get_package_prefix
+
+    old = os.environ.get("AMENT_PREFIX_PATH")
+    os.environ["AMENT_PREFIX_PATH"] = ament_prefix_path
+    try:
+        return get_package_prefix(package)
+    finally:
+        if old is None:
+            os.environ.pop("AMENT_PREFIX_PATH")
+        else:
+            os.environ["AMENT_PREFIX_PATH"] = old
+
+
+def _fake_colcon_install(root: Path) -> Path:
+    """The layout a colcon install of the package has (marker, lib/<package>/<executables>)."""
+    prefix = root / "install" / PACKAGE
+    (prefix / "share/ament_index/resource_index/packages").mkdir(parents=True)
+    (prefix / "share/ament_index/resource_index/packages" / PACKAGE).touch()
+    (prefix / "lib" / PACKAGE).mkdir(parents=True)
+    for name in EXECUTABLES:
+        script = prefix / "lib" / PACKAGE / name
+        script.write_text("#!/bin/sh\nexit 0\n")
+        script.chmod(0o755)
+    return prefix
+
+
+def test_make_venv_layout_lets_ros2_run_find_the_nodes_in_either_order(tmp_path: Path) -> None:
+    from ddmr_formation_ros.ament_prefix import expose, node_executables
+
+    venv = tmp_path / "venv"
+    launchers = expose(venv, REPO, bin_dir=Path(sys.prefix) / "bin")
+    nodes = [n for n in EXECUTABLES if n != "ddmr-formation"]
+    assert set(nodes) <= set(node_executables()) and "ddmr-formation" not in node_executables()
+    assert (venv / "share/ddmr_formation_ros/config/circle.yaml").is_file()
+    assert (venv / "share/ddmr_formation_ros/package.xml").is_file()
+    install = _fake_colcon_install(tmp_path)
+    for path, first in ((str(venv), venv), (f"{venv}:{install}", venv),
+                        (f"{install}:{venv}", install)):
+        prefix = _prefix_of(PACKAGE, path)
+        assert Path(prefix) == first, path
+        found = [os.path.basename(p) for p in _executable_paths(prefix, PACKAGE)]
+        assert set(nodes) <= set(found), (path, found)  # ros2 run ddmr_formation_ros plant_node
+        if first == venv:  # ros2 pkg executables lists the nodes only
+            assert found == sorted(node_executables()) and len(found) == len(launchers)
+    # A launcher runs the node: bag_player_node without bag.path is refused in one line.
+    player = venv / "lib" / PACKAGE / "bag_player_node"
+    proc = subprocess.run([str(player)], capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2, proc.stderr
+    assert "parameter 'bag.path': is required" in proc.stderr
