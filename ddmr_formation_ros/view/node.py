@@ -47,6 +47,7 @@ from ..nodes.bag_recorder_node import message_class
 from ..nodes.base import StopRequest
 from ..ros_env import apply_ros_defaults
 from .address import AddressError, ViewAddress, parse_address
+from .parameters import ParameterBridge
 from .process import READY_PREFIX
 
 NODE_NAME = "view_node"
@@ -79,14 +80,31 @@ def view_qos(publishers: list[TopicEndpointInfo]) -> QoSProfile:
     return _LATCHED if latched else _BEST_EFFORT
 
 
-class _Watchers(foxglove.websocket.ServerListener):
-    """Which clients watch which topic, from the SDK's thread; ``changed`` runs then (it must
-    be thread-safe: the node passes a guard condition's ``trigger``)."""
+class _Listener(foxglove.websocket.ServerListener):
+    """The SDK's calls (from its thread): which clients watch which topic (``changed`` runs
+    then; it must be thread-safe: the node passes a guard condition's ``trigger``), and the
+    parameters, through ``parameters`` (a :class:`ParameterBridge`, set by the node)."""
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
         self.by_topic: dict[str, set[int]] = {}
         self.changed = lambda: None
+        self.parameters: ParameterBridge | None = None
+
+    def on_get_parameters(self, client: foxglove.websocket.Client, param_names: list[str],
+                          request_id: str | None = None) -> list[foxglove.websocket.Parameter]:
+        if self.parameters is None:
+            return []
+        got = self.parameters.get(param_names)
+        return [foxglove.websocket.Parameter(n, value=v) for n, v in got]
+
+    def on_set_parameters(self, client: foxglove.websocket.Client,
+                          parameters: list[foxglove.websocket.Parameter],
+                          request_id: str | None = None) -> list[foxglove.websocket.Parameter]:
+        if self.parameters is None:
+            return []
+        values = [(p.name, p.get_value()) for p in parameters]
+        return [foxglove.websocket.Parameter(n, value=v) for n, v in self.parameters.set(values)]
 
     def on_subscribe(self, client: foxglove.websocket.Client,
                      channel: foxglove.websocket.ChannelView) -> None:
@@ -116,11 +134,12 @@ class ViewNode(Node):
     def __init__(self, address: ViewAddress) -> None:
         super().__init__(NODE_NAME)
         self.context_fg = foxglove.Context()
-        self.watchers = _Watchers()
+        self.watchers = _Listener()
         try:
             self.server = foxglove.start_server(
                 name="ddmr_formation_ros view", host=address.host, port=address.port,
                 context=self.context_fg, server_listener=self.watchers,
+                capabilities=[foxglove.websocket.Capability.Parameters],
             )
         except RuntimeError as err:
             raise AddressError(f"cannot listen on {address}: {err}") from None
@@ -132,6 +151,7 @@ class ViewNode(Node):
         sim = self.get_parameter("use_sim_time").value
         self.now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
         self.watchers.changed = self.create_guard_condition(self.follow_watchers).trigger
+        self.watchers.parameters = ParameterBridge(self, self.refused)
         self.discover()
         self.create_timer(DISCOVERY_PERIOD, self.discover)
 
@@ -140,8 +160,15 @@ class ViewNode(Node):
         """The URL clients open (with the port actually bound)."""
         return self.address.url(self.server.port)
 
+    def refused(self, reason: str) -> None:
+        """Tell the clients (a status message) and the log why a parameter was not set."""
+        self.get_logger().warning(reason)
+        self.server.publish_status(reason, foxglove.websocket.StatusLevel.Warning)
+
     def discover(self) -> None:
-        """Bridge every topic that has a publisher and is not bridged (or skipped) yet."""
+        """Bridge every topic that has a publisher and is not bridged (or skipped) yet; know
+        the nodes whose parameters the clients may ask for."""
+        self.watchers.parameters.discover()
         for topic, types in self.get_topic_names_and_types():
             if topic in self.channels or topic in self.skipped:
                 continue
