@@ -59,7 +59,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .analysis import PushFigures
-from .core.metrics import EFFORT_COLUMNS, SMOOTH_AFTER, Metrics, RobotMetrics, format_value
+from .core.metrics import (
+    EFFORT_COLUMNS,
+    SMOOTH_AFTER,
+    Metrics,
+    RobotMetrics,
+    format_length,
+    format_mse,
+    format_settling,
+    format_value,
+)
 from .provenance import custom_data, package_version
 from .scenarios import (
     MAIN_SCENARIOS,
@@ -537,17 +546,6 @@ def differing_parameters(plan: Plan) -> list[tuple[str, str, str, str]]:
 # ----------------------------------------------------------------------------------- report
 
 
-def _e(value: float | None) -> str:
-    """An MSE or length in the table: 4 significant digits, '-' when undefined."""
-    if value is None or not math.isfinite(value):
-        return "-"
-    return f"{value:.4e}"
-
-
-def _settle(value: float | None) -> str:
-    return "never" if value is None or not math.isfinite(value) else f"{value:.2f}"
-
-
 def settled_fields() -> tuple[str, ...]:
     """The after-settling MSE attributes RobotMetrics has (none, or both)."""
     names = {f.name for f in dataclasses.fields(RobotMetrics)}
@@ -605,9 +603,10 @@ def _mse_table(outcomes: Sequence[Outcome]) -> list[str]:
         target = target_for(o.plan)
         disturbed = is_disturbed(o.plan.settings)
         for index, name, m in _robots(o):
-            row = [f"`{o.plan.name}`", f"{_role(index)} ({name})", _e(m.mse_x), _e(m.mse_y)]
+            row = [f"`{o.plan.name}`", f"{_role(index)} ({name})", format_mse(m.mse_x),
+                   format_mse(m.mse_y)]
             if settled:
-                row += [_e(getattr(m, f)) for f in settled]
+                row += [format_mse(getattr(m, f)) for f in settled]
             row += [*_paper_cells(o.plan.name, name, disturbed),
                     "-" if target is None else f"≤ {target:.1e}", _row_met(m, target)]
             if settled:
@@ -624,7 +623,7 @@ def _comparison(outcomes: Sequence[Outcome]) -> list[str]:
     if undisturbed:
         o, i, n, m = min(undisturbed, key=lambda r: (r[3].mse_x + r[3].mse_y, r[0].plan.name,
                                                      r[2]))
-        ours = [f"`{o.plan.name}` {_role(i)} ({n})", _e(m.mse_x), _e(m.mse_y)]
+        ours = [f"`{o.plan.name}` {_role(i)} ({n})", format_mse(m.mse_x), format_mse(m.mse_y)]
     else:
         ours = ["not run", "-", "-"]
     rows.append(["best, undisturbed", f"{PAPER_BEST_UNDISTURBED[0]:.4e}",
@@ -634,7 +633,8 @@ def _comparison(outcomes: Sequence[Outcome]) -> list[str]:
     if worst is not None and robot in worst.metrics.robots:
         m = worst.metrics.robots[robot]
         index = list(worst.plan.settings.robots).index(robot)
-        ours = [f"`{scenario}` {_role(index)} ({robot})", _e(m.mse_x), _e(m.mse_y)]
+        ours = [f"`{scenario}` {_role(index)} ({robot})", format_mse(m.mse_x),
+                format_mse(m.mse_y)]
     else:
         ours = ["not run", "-", "-"]
     rows.append(["worst, figure-eight disturbed, R_F2", f"{PAPER_WORST[0]:.1e}",
@@ -667,7 +667,7 @@ def _seeds_section(outcomes: Sequence[Outcome], options: Options) -> list[str]:
             rows.append([f"`{o.plan.name}`, seeds 1..{n}", f"{_role(index)} ({name})",
                          number(sx["mean"]),
                          interval(sx["ci95"]), number(sy["mean"]), interval(sy["ci95"]),
-                         str(sx["n"]), _e(m.mse_x), _e(m.mse_y),
+                         str(sx["n"]), format_mse(m.mse_x), format_mse(m.mse_y),
                          *_paper_cells(o.plan.name, name, disturbed)])
     lines += _table(["scenario", "robot", "mean MSE e_x", "95 % interval e_x", "mean MSE e_y",
                      "95 % interval e_y", "n", "graph e_x", "graph e_y", "paper e_x",
@@ -699,7 +699,8 @@ def _targets_summary(outcomes: Sequence[Outcome]) -> list[str]:
 
 
 def _formation_table(outcomes: Sequence[Outcome]) -> list[str]:
-    rows = [[f"`{o.plan.name}`", _e(o.metrics.rms_edge_error), _e(o.metrics.max_edge_error)]
+    rows = [[f"`{o.plan.name}`", format_length(o.metrics.rms_edge_error),
+             format_length(o.metrics.max_edge_error)]
             for o in outcomes]
     return _table(["scenario", "RMS edge-length error (m)", "max edge-length error (m)"], rows)
 
@@ -728,11 +729,13 @@ def _effort_section(outcomes: Sequence[Outcome]) -> list[str]:
 def _metrics_table(outcome: Outcome) -> list[str]:
     head = ["robot", "MSE e_x (m²)", "MSE e_y (m²)", "RMSE (m)", "max abs e (m)",
             "settling (s)"]
-    rows = [[f"{_role(i)} ({n})", _e(m.mse_x), _e(m.mse_y), _e(m.rmse), _e(m.max_abs_error),
-             _settle(m.settling_time)] for i, n, m in _robots(outcome)]
+    rows = [[f"{_role(i)} ({n})", format_mse(m.mse_x), format_mse(m.mse_y),
+             format_length(m.rmse), format_length(m.max_abs_error),
+             format_settling(m.settling_time)] for i, n, m in _robots(outcome)]
     out = _table(head, rows)
-    out += ["", f"Formation: RMS edge-length error {_e(outcome.metrics.rms_edge_error)} m, "
-                f"max {_e(outcome.metrics.max_edge_error)} m."]
+    out += ["", "Formation: RMS edge-length error "
+                f"{format_length(outcome.metrics.rms_edge_error)} m, "
+                f"max {format_length(outcome.metrics.max_edge_error)} m."]
     return out
 
 
@@ -807,8 +810,9 @@ def _push_summary(push: Sequence[Outcome]) -> list[str]:
         times = ("-" if worst_sbc is None or not o.metrics.max_edge_error
                  else f"{worst_sbc / o.metrics.max_edge_error:.2f}")
         rows.append([f"`{o.plan.name}`", f"`{s.controller_mode}`", f"{s.feedback_gain:g}",
-                     _e(o.metrics.max_edge_error), _e(o.metrics.rms_edge_error),
-                     _settle(fig.recovery_time), "-" if lag is None else f"{lag:.2f}", times])
+                     format_length(o.metrics.max_edge_error),
+                     format_length(o.metrics.rms_edge_error), format_settling(fig.recovery_time),
+                     "-" if lag is None else f"{lag:.2f}", times])
     lines = _table(["scenario", "controller.mode", "K_F (1/m)", "max edge error (m)",
                     "RMS edge error (m)", "recovery (s)", "time lost (s)",
                     "leader-follower max / this max"], rows)
@@ -831,9 +835,10 @@ def _push_section(push: Sequence[Outcome], options: Options, version: str) -> li
         pushed = s.push_robot or "-"
         for e in o.metrics.edges:
             rows.append([f"`{o.plan.name}`", f"`{s.controller_mode}`", pushed, f"{e.a}–{e.b}",
-                         _e(e.rms_error), _e(e.max_error)])
+                         format_length(e.rms_error), format_length(e.max_error)])
         rows.append([f"`{o.plan.name}`", f"`{s.controller_mode}`", pushed, "**formation**",
-                     _e(o.metrics.rms_edge_error), _e(o.metrics.max_edge_error)])
+                     format_length(o.metrics.rms_edge_error),
+                     format_length(o.metrics.max_edge_error)])
     lines += _table(["scenario", "controller.mode", "pushed", "edge", "RMS error (m)",
                      "max error (m)"], rows)
     lines.append("")

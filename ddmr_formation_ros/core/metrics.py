@@ -13,8 +13,36 @@ from typing import Any
 
 import numpy as np
 
-SETTLING_BAND = 0.01
-"""|e| under which a robot counts as settled (m)."""
+PRECISION_LENGTH = 1e-12
+"""Lengths below this (m) are rounding, not error: the tables print them as ``<1e-12``.
+
+A position is a double of at most ~10 m here (the figure-eight's reach), so one rounding of it,
+or of the difference x_d - x, is eps * 10 m = 2.2e-15 m (eps = 2.2e-16); undisturbed runs,
+whose controller has the plant's exact model, end at 2e-15 .. 2e-14 m, that rounding
+carried through the integrator. The floor keeps a margin of about 500 over it (rounding
+that accumulates over the ~10^4 steps of a run as a random walk grows by sqrt(10^4) = 100),
+and stays far below every error the model makes (the undisturbed figure-eight's steady
+error is 1e-9 m). ``--json`` keeps the numbers."""
+
+PRECISION_MSE = PRECISION_LENGTH**2
+"""Mean squared errors below this (m^2) are rounding: ``<1e-24`` in the tables."""
+
+SETTLING_FRACTION = 0.02
+"""The settling band's share of the run's peak |e| (the textbook 2 % band)."""
+
+SETTLING_STEADY_FACTOR = 5.0
+"""The settling band is at least this many times the run's steady level: the median of |e|
+over the run's second half. Friction and measurement noise hold the error at a level of its
+own (on the disturbed scenarios 2 .. 3 % of the start peak, peaks up to 2.8 times the
+median); above that level a start transient is over, however often the noise crosses a
+band below it."""
+
+SETTLING_GROWTH = 2.0
+"""An error whose second-half median exceeds its first-half median by this factor, with no
+transient above its steady level, grows: it never settles (settling time None)."""
+
+RECOVERY_BAND = 0.01
+"""The formation's edge-length error under which it counts as recovered from a push (m)."""
 
 SMOOTH_AFTER = 1.0
 """Start of the window of the effort and smoothness figures (s after the first sample): they
@@ -24,12 +52,11 @@ what the whole-run MSE is about)."""
 SETTLED_AFTER = 5.0
 """Start of the "after settling" window (s after the first sample) of mse_x/y_settled.
 
-A fixed time, the same for every run and robot, rather than the data-dependent settling time
-(which is 0 whenever |e| never leaves the 1 cm band, so it would not drop the start-from-rest
-transient at all). With either gain set every closed-loop mode has decayed by then: the
-loop's slowest pole decays at about 27 rad/s (lockstep gains; 22 rad/s with the real-time
-ones) and the heading's zero dynamics at v / l >= 2.3
-1/s (the circle's slowest slot, 0.117 m/s, with l = 0.05 m), i.e. by e^-11 or more in 5 s."""
+A fixed time, the same for every run and robot, rather than each robot's settling time (so
+every run's figure averages over the same samples). With either gain set every closed-loop
+mode has decayed by then: the loop's slowest pole decays at about 27 rad/s (lockstep gains;
+22 rad/s with the real-time ones) and the heading's zero dynamics at v / l >= 2.3 1/s (the
+circle's slowest slot, 0.117 m/s, with l = 0.05 m), i.e. by e^-11 or more in 5 s."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,8 +67,8 @@ class RobotMetrics:
         mse_x, mse_y: mean of e_x^2, e_y^2 over the whole run from t = 0 (m^2).
         rmse: sqrt(mean(e_x^2 + e_y^2)) (m).
         max_abs_error: max |e| = max sqrt(e_x^2 + e_y^2) (m).
-        settling_time: first time after which |e| stays under SETTLING_BAND (s, counted from
-            the first sample); None if the last sample is outside the band.
+        settling_time: first time after which |e| stays in the settling band (s, counted
+            from the first sample; see :func:`settling_time`); None if it never does.
         rms_heading_error, max_heading_error: of wrap(theta_d - theta) (rad).
         samples: number of samples K.
         mse_x_settled, mse_y_settled: mean of e_x^2, e_y^2 over the samples at least
@@ -198,8 +225,9 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def settling_time(t: np.ndarray, err: np.ndarray, band: float = SETTLING_BAND) -> float | None:
-    """First time after which err stays below band (s): t[0] if always inside, None if never."""
+def stays_below(t: np.ndarray, err: np.ndarray, band: float) -> float | None:
+    """First time after which err stays below band (s): t[0] if always inside, None if the
+    last sample is not below it (``err >= band`` counts as outside)."""
     outside = np.nonzero(err >= band)[0]
     if outside.size == 0:
         return float(t[0]) if t.size else 0.0
@@ -207,6 +235,43 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float = SETTLING_BAND) -
     if last + 1 >= t.size:
         return None
     return float(t[last + 1])
+
+
+def settling_band(t: np.ndarray, err: np.ndarray) -> float:
+    """The band |e| settles into (m): the largest of SETTLING_FRACTION of the peak, the
+    SETTLING_STEADY_FACTOR times the steady level (median over the second half of ``t``) and
+    PRECISION_LENGTH. t: sample times (s), increasing; err: |e| at them (m), finite."""
+    late = t >= t[0] + 0.5 * (t[-1] - t[0])
+    steady = float(np.median(err[late]))
+    return max(SETTLING_FRACTION * float(np.max(err)), SETTLING_STEADY_FACTOR * steady,
+               PRECISION_LENGTH)
+
+
+def settling_time(t: np.ndarray, err: np.ndarray) -> float | None:
+    """When the transient of a position error |e| is over (s, on the clock of ``t``).
+
+    The first time after which ``err`` stays below :func:`settling_band`: 2 % of the run's
+    peak, or its steady level when noise or friction holds the error above that. t[0]
+    when the error never reaches the band: no transient above the steady level (noise only,
+    or only rounding: a peak under PRECISION_LENGTH). None when it never settles: the last
+    sample is outside the band, or, with no transient, the error grows (the second half's
+    median over SETTLING_GROWTH times the first half's). Non-finite samples are left out.
+
+    t: sample times (s), increasing; err: |e| at them (m), both shape (K,).
+    """
+    t, err = np.asarray(t, dtype=float), np.asarray(err, dtype=float)
+    keep = np.isfinite(err)
+    t, err = t[keep], err[keep]
+    if t.size == 0:
+        return None
+    band = settling_band(t, err)
+    settle = stays_below(t, err, band)
+    if settle == t[0] and float(np.max(err)) >= PRECISION_LENGTH:
+        mid = t[0] + 0.5 * (t[-1] - t[0])
+        early, late = err[t < mid], err[t >= mid]
+        if early.size and np.median(late) > SETTLING_GROWTH * np.median(early):
+            return None
+    return settle
 
 
 def robot_metrics(
@@ -236,7 +301,7 @@ def robot_metrics(
         mse_y=float(np.mean(ey * ey)),
         rmse=float(np.sqrt(np.mean(ex * ex + ey * ey))),
         max_abs_error=float(np.max(e)),
-        settling_time=settling_time(t - t[0], e) if t.size else None,
+        settling_time=settling_time(t - t[0], e),
         rms_heading_error=float(np.sqrt(np.mean(eh * eh))),
         max_heading_error=float(np.max(eh)),
         samples=int(t.size),
@@ -296,12 +361,37 @@ def format_value(value: float | None) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.4g}"
 
 
+def format_figure(value: float | None, floor: float, spec: str = ".4e") -> str:
+    """A length or MSE as the tables print it: ``format(value, spec)``, '-' when missing or
+    NaN, ``<floor`` (e.g. ``<1e-24``) when its magnitude is below ``floor``, the precision
+    floor of its unit (PRECISION_LENGTH, PRECISION_MSE): rounding, not a figure."""
+    if value is None or not math.isfinite(value):
+        return "-"
+    return f"<{floor:.0e}" if abs(value) < floor else format(value, spec)
+
+
+def format_mse(value: float | None, spec: str = ".4e") -> str:
+    """An MSE (m^2) for a table: :func:`format_figure` with PRECISION_MSE."""
+    return format_figure(value, PRECISION_MSE, spec)
+
+
+def format_length(value: float | None, spec: str = ".4e") -> str:
+    """A length (m) for a table: :func:`format_figure` with PRECISION_LENGTH."""
+    return format_figure(value, PRECISION_LENGTH, spec)
+
+
+def format_settling(value: float | None) -> str:
+    """A settling or recovery time (s) for a table: 2 decimals, 'never' for None or NaN."""
+    return "never" if value is None or not math.isfinite(value) else f"{value:.2f}"
+
+
 def format_table(m: Metrics) -> str:
     """A plain-text table: one row per robot, a second block per robot with the effort and
     smoothness figures (EFFORT_COLUMNS), then the formation's edge errors.
 
     The last two columns of the first block are mse_x_settled, mse_y_settled (after
     SETTLED_AFTER s; '-' when the run is shorter); '-' in the effort block: not in the bag.
+    MSEs and lengths below their precision floor print as ``<1e-24``, ``<1e-12``.
     """
     after = f">{SETTLED_AFTER:g}s"
     head = (f"{'robot':<10} {'MSE e_x (m^2)':>14} {'MSE e_y (m^2)':>14} {'RMSE (m)':>11} "
@@ -309,12 +399,12 @@ def format_table(m: Metrics) -> str:
             f"{'MSE e_y ' + after:>14}")
     lines = [head, "-" * len(head)]
     for name, r in m.robots.items():
-        settle = "never" if r.settling_time is None else f"{r.settling_time:.2f}"
-        late = [f"{v:>14.4e}" if math.isfinite(v) else f"{'-':>14}"
-                for v in (r.mse_x_settled, r.mse_y_settled)]
+        mses = [f"{format_mse(v):>14}" for v in (r.mse_x, r.mse_y)]
+        late = [f"{format_mse(v):>14}" for v in (r.mse_x_settled, r.mse_y_settled)]
         lines.append(
-            f"{name:<10} {r.mse_x:>14.4e} {r.mse_y:>14.4e} {r.rmse:>11.3e} "
-            f"{r.max_abs_error:>11.3e} {settle:>12} {late[0]} {late[1]}"
+            f"{name:<10} {mses[0]} {mses[1]} {format_length(r.rmse, '.3e'):>11} "
+            f"{format_length(r.max_abs_error, '.3e'):>11} "
+            f"{format_settling(r.settling_time):>12} {late[0]} {late[1]}"
         )
     lines += ["", f"effort (after {SMOOTH_AFTER:g} s)"]
     head = " ".join([f"{'robot':<10}"] + [label for _, label in EFFORT_COLUMNS])
@@ -325,9 +415,11 @@ def format_table(m: Metrics) -> str:
     if m.edges:
         lines.append("")
         lines.append(f"{'edge':<20} {'RMS error (m)':>14} {'max error (m)':>14}")
-        for e in m.edges:
-            lines.append(f"{e.a + '-' + e.b:<20} {e.rms_error:>14.3e} {e.max_error:>14.3e}")
-        lines.append(f"{'formation':<20} {m.rms_edge_error:>14.3e} {m.max_edge_error:>14.3e}")
+        rows = [(f"{e.a}-{e.b}", e.rms_error, e.max_error) for e in m.edges]
+        rows.append(("formation", m.rms_edge_error, m.max_edge_error))
+        for label, rms, worst in rows:
+            lines.append(f"{label:<20} {format_length(rms, '.3e'):>14} "
+                         f"{format_length(worst, '.3e'):>14}")
     return "\n".join(lines)
 
 
@@ -392,13 +484,24 @@ def compare_json(a: Metrics, b: Metrics, label_a: str, label_b: str) -> dict:
     })
 
 
+_FLOORS = {"mse_x": PRECISION_MSE, "mse_y": PRECISION_MSE, "rmse": PRECISION_LENGTH,
+           "max_abs_error": PRECISION_LENGTH, "rms_error": PRECISION_LENGTH,
+           "max_error": PRECISION_LENGTH}
+"""The comparison's figures that have a precision floor, and the floor."""
+
+
 def _cell(value: float | None, key: str) -> str:
-    if value is None or not math.isfinite(value):
-        return "never" if key == "settling_time" and value is None else "-"
-    return f"{value:.2f}" if key == "settling_time" else f"{value:.4e}"
+    if key == "settling_time":
+        return "-" if value is not None and math.isnan(value) else format_settling(value)
+    return format_figure(value, _FLOORS.get(key, 0.0))
 
 
-def _ratio_cell(value: float | None) -> str:
+def _ratio_cell(a: float | None, b: float | None, key: str) -> str:
+    """B/A as the comparison prints it: '-' when undefined or both are below the floor."""
+    floor = _FLOORS.get(key, 0.0)
+    if floor and all(v is not None and math.isfinite(v) and abs(v) < floor for v in (a, b)):
+        return "-"
+    value = ratio(a, b)
     return "-" if value is None else f"{value:.3g}"
 
 
@@ -416,7 +519,7 @@ def format_comparison(a: Metrics, b: Metrics, label_a: str, label_b: str) -> str
             vb = getattr(rb, key) if rb is not None else math.nan
             lines.append(
                 f"{name:<10} {label:<18} {_cell(va, key):>12} {_cell(vb, key):>12} "
-                f"{_ratio_cell(ratio(va, vb)):>9}"
+                f"{_ratio_cell(va, vb, key):>9}"
             )
     edges_b = {_edge_key(e): e for e in b.edges}
     keys = [_edge_key(e) for e in a.edges] + [k for k in edges_b if k not in
@@ -430,16 +533,16 @@ def format_comparison(a: Metrics, b: Metrics, label_a: str, label_b: str) -> str
                 va = getattr(ea, field) if ea is not None else math.nan
                 vb = getattr(eb, field) if eb is not None else math.nan
                 lines.append(f"{k:<20} {label:<8} {_cell(va, field):>12} {_cell(vb, field):>12} "
-                             f"{_ratio_cell(ratio(va, vb)):>9}")
+                             f"{_ratio_cell(va, vb, field):>9}")
         for label, va, vb in (("RMS (m)", a.rms_edge_error, b.rms_edge_error),
                               ("max (m)", a.max_edge_error, b.max_edge_error)):
-            lines.append(f"{'formation':<20} {label:<8} {_cell(va, ''):>12} {_cell(vb, ''):>12} "
-                         f"{_ratio_cell(ratio(va, vb)):>9}")
+            lines.append(f"{'formation':<20} {label:<8} {_cell(va, 'rms_error'):>12} "
+                         f"{_cell(vb, 'rms_error'):>12} {_ratio_cell(va, vb, 'rms_error'):>9}")
     return "\n".join(lines)
 
 
 def recovery_time(
-    t: np.ndarray, err: np.ndarray, start: float, band: float = SETTLING_BAND
+    t: np.ndarray, err: np.ndarray, start: float, band: float = RECOVERY_BAND
 ) -> float | None:
     """Time from a disturbance at ``start`` until err stays below band for good (s).
 
@@ -454,5 +557,5 @@ def recovery_time(
         return None
     if not np.any(err[after] >= band):
         return 0.0
-    settle = settling_time(t[after], err[after], band)
+    settle = stays_below(t[after], err[after], band)
     return None if settle is None else settle - start
