@@ -21,7 +21,8 @@ import csv
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -31,7 +32,7 @@ import numpy as np
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import open_bag
 
-__all__ = ["ExportResult", "csv_name", "export_csv", "flatten"]
+__all__ = ["ExportResult", "csv_name", "export_csv", "flatten", "staged_directory", "time_text"]
 
 _NS = 1_000_000_000
 
@@ -60,7 +61,7 @@ def csv_name(topic: str) -> str:
     return f"{stem}.csv"
 
 
-def _time_text(ns: int) -> str:
+def time_text(ns: int) -> str:
     """Log time (int ns) as exact decimal seconds: 10000000 -> '0.010000000'."""
     sign = "-" if ns < 0 else ""
     whole, frac = divmod(abs(ns), _NS)
@@ -129,7 +130,7 @@ class _TopicCsv:
                 self.columns[name] = len(self.columns)
                 self._grown = self._grown or self.rows > 0
         row: list[Any] = [""] * len(self.columns)
-        row[0] = _time_text(log_time)
+        row[0] = time_text(log_time)
         for name, value in flat:
             row[self.columns[name]] = value
         self._writer.writerow(row)
@@ -186,6 +187,33 @@ def _normalized(topics: Iterable[str]) -> list[str]:
     return out
 
 
+@contextmanager
+def staged_directory(target: Path, bag_path: Path) -> Iterator[Path]:
+    """A new temporary directory beside ``target``, renamed to ``target`` when the block
+    completes; removed, with what was written in it, when it raises (or on Ctrl-C).
+
+    Raises:
+        BagError: ``target`` is not a place to write to (see :func:`_check_target`), or it
+            cannot be created or written (naming it and the reason).
+    """
+    _check_target(target, bag_path)
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    except OSError as err:
+        raise BagError(f"{target}: cannot create ({err.strerror or err})") from None
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        tmp.chmod(0o777 & ~umask)  # as a plain mkdir would (mkdtemp makes it 0700)
+        yield tmp
+        os.replace(tmp, target)  # replaces an empty directory, atomically
+    except BaseException as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(exc, OSError):
+            raise BagError(f"{target}: cannot write ({exc.strerror or exc})") from None
+        raise
+
+
 def export_csv(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
                topics: Sequence[str] | None = None) -> ExportResult:
     """Write one CSV per topic of ``bag`` (all topics, or ``topics``) into new ``directory``.
@@ -204,39 +232,27 @@ def export_csv(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
                 f"{bag_path}: no topic {', '.join(missing)} in the bag "
                 f"(it has {', '.join(present) or 'none'})"
             )
-        _check_target(target, bag_path)
-        try:
-            tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp",
-                                        dir=target.parent))
-        except OSError as err:
-            raise BagError(f"{target}: cannot create ({err.strerror or err})") from None
         writers: dict[str, _TopicCsv] = {}
         try:
-            umask = os.umask(0)
-            os.umask(umask)
-            tmp.chmod(0o777 & ~umask)  # as a plain mkdir would (mkdtemp makes it 0700)
-            used: set[str] = set()
-            for topic in wanted:
-                name, n = csv_name(topic), 1
-                while name in used:  # '/a/b' and '/a__b' would share a name
-                    n += 1
-                    name = f"{csv_name(topic)[:-4]}_{n}.csv"
-                used.add(name)
-                writers[topic] = _TopicCsv(tmp, name)
-            skipped: dict[str, str] = {}
-            for topic, _, log_time, msg in opened.messages(wanted, skipped.__setitem__):
-                writers[topic].write(log_time, msg)
-            for topic in skipped:
-                writers.pop(topic).discard()
-            for w in writers.values():
-                w.finish()
-            os.replace(tmp, target)  # replaces an empty directory, atomically
-        except BaseException as exc:
+            with staged_directory(target, bag_path) as tmp:
+                used: set[str] = set()
+                for topic in wanted:
+                    name, n = csv_name(topic), 1
+                    while name in used:  # '/a/b' and '/a__b' would share a name
+                        n += 1
+                        name = f"{csv_name(topic)[:-4]}_{n}.csv"
+                    used.add(name)
+                    writers[topic] = _TopicCsv(tmp, name)
+                skipped: dict[str, str] = {}
+                for topic, _, log_time, msg in opened.messages(wanted, skipped.__setitem__):
+                    writers[topic].write(log_time, msg)
+                for topic in skipped:
+                    writers.pop(topic).discard()
+                for w in writers.values():
+                    w.finish()
+        except BaseException:
             for w in writers.values():
                 w.close()
-            shutil.rmtree(tmp, ignore_errors=True)
-            if isinstance(exc, OSError):
-                raise BagError(f"{target}: cannot write ({exc.strerror or exc})") from None
             raise
     rows = {t: w.rows for t, w in writers.items()}
     short = opened.shortfall(rows)

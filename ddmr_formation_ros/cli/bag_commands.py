@@ -2,9 +2,11 @@
 
 ``info BAG [--json]`` describes a bag as ``ros2 bag info`` does, from metadata.yaml or the MCAP
 summary, never reading the messages; ``export BAG --csv DIR [--topics T ...]`` writes one CSV
-per topic. Bad input ends as every subcommand's does: one line on stderr, exit status 2. An
-export that finds fewer messages than the bag says it holds writes what it found, says so on
-stderr and exits 1; a topic that cannot be decoded is named on stderr and left out.
+per topic, as the messages are; ``export BAG --tidy --out DIR`` writes the analysis tables, one
+per robot (:mod:`ddmr_formation_ros.bag.tidy`). Bad input ends as every subcommand's does: one
+line on stderr, exit status 2. An export that finds fewer messages than the bag says it holds
+writes what it found, says so on stderr and exits 1; a topic that cannot be decoded is named on
+stderr and left out.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import json
 import sys
 from pathlib import Path
 from typing import Any
+
+from .errors import CliError
 
 __all__ = ["cmd_export", "cmd_info", "register"]
 
@@ -38,9 +42,14 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    """Write one CSV per topic into a new directory; print what was written."""
+    """Write one CSV per topic (or, ``--tidy``, a table per robot) into a new directory;
+    print what was written."""
     from ..bag.export import export_csv
 
+    if args.tidy or args.out is not None:
+        return _export_tidy(args)
+    if args.csv is None:
+        raise CliError("give --csv DIR (a CSV per topic) or --tidy --out DIR (a table per robot)")
     result = export_csv(Path(args.bag), Path(args.csv), args.topics)
     for topic, (name, rows) in result.files.items():
         print(f"{topic}: {result.directory / name} ({rows} rows)")
@@ -54,6 +63,22 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_tidy(args: argparse.Namespace) -> int:
+    """``export BAG --tidy --out DIR``: a CSV (and Parquet, with pyarrow) per robot."""
+    from ..bag.tidy import export_tidy
+
+    if not (args.tidy and args.out is not None) or args.csv is not None or args.topics:
+        raise CliError("--tidy takes --out DIR, and neither --csv nor --topics")
+    result = export_tidy(Path(args.bag), Path(args.out), show_progress=not args.quiet)
+    for robot, names in result.files.items():
+        for name in names:
+            print(f"{robot}: {result.directory / name} ({result.rows[robot]} rows)")
+    if not result.parquet:
+        print("ddmr-formation export: note: pyarrow is not importable, so no Parquet files "
+              "(pip install 'ddmr_formation_ros[parquet]')", file=sys.stderr)
+    return 0
+
+
 def register(subparsers: Any) -> None:
     """Add the ``info`` and ``export`` subcommands to the ``ddmr-formation`` parser."""
     p = subparsers.add_parser("info", help="what a bag holds (like ros2 bag info)")
@@ -63,8 +88,14 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser("export", help="export a bag's topics to CSV, one file per topic")
     p.add_argument("bag", help="bag directory (or .mcap file)")
-    p.add_argument("--csv", required=True, metavar="DIR",
+    p.add_argument("--csv", metavar="DIR",
                    help="directory to create for the CSV files (must not exist or be empty)")
     p.add_argument("--topics", nargs="+", metavar="T",
                    help="only these topics (default: every topic)")
+    p.add_argument("--tidy", action="store_true",
+                   help="the analysis export instead: a table per robot (t, pose, slot, "
+                        "e_x, e_y, wheel speeds and their reference, torques) as CSV, and "
+                        "Parquet with pyarrow, into --out DIR")
+    p.add_argument("--out", metavar="DIR", help="--tidy: directory to create")
+    p.add_argument("--quiet", action="store_true", help="--tidy: no progress line")
     p.set_defaults(func=cmd_export)

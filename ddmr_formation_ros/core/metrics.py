@@ -225,6 +225,13 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def tracking_errors(x: np.ndarray, y: np.ndarray, xd: np.ndarray, yd: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's tracking errors e_x = x_d - x, e_y = y_d - y of the axle midpoint A
+    against its slot, in the world frame (m); arrays of shape (K,)."""
+    return xd - x, yd - y
+
+
 def stays_below(t: np.ndarray, err: np.ndarray, band: float) -> float | None:
     """First time after which err stays below band (s): t[0] if always inside, None if the
     last sample is not below it (``err >= band`` counts as outside)."""
@@ -291,7 +298,7 @@ def robot_metrics(
     if t.size == 0:  # no sample: nothing measured (NaN, and null in JSON)
         nan = math.nan
         return RobotMetrics(nan, nan, nan, nan, None, nan, nan, 0)
-    ex, ey = xd - x, yd - y
+    ex, ey = tracking_errors(x, y, xd, yd)
     e = np.hypot(ex, ey)
     eh = np.abs(wrap_angle(thd - yaw))
     late = (t - t[0]) >= settled_after

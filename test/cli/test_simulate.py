@@ -137,7 +137,10 @@ def parse_effort(stdout: str) -> dict[str, list[str]]:
 
 
 def close(text: str, value: float, digits: int) -> bool:
-    """Whether a printed number (digits after the point, e or f form) rounds ``value``."""
+    """Whether a printed number (digits after the point, e or f form) rounds ``value``; a
+    precision floor ``<1e-24`` holds every value of smaller magnitude."""
+    if text.startswith("<"):
+        return abs(value) < float(text[1:])
     printed = float(text)
     if "e" in text:
         return math.isclose(printed, value, rel_tol=0.51 * 10.0**-digits, abs_tol=1e-300)
