@@ -79,29 +79,50 @@ def flatten(msg: Any, prefix: str = "") -> list[tuple[str, Any]]:
     return out
 
 
-def _fields(value: Any) -> Iterable[str] | None:
-    """The field names of a decoded message (rosbags dataclass or mcap_ros2 object), or None."""
+_PLAIN = (float, int, str)
+"""Types of primitive values that go into a row as they are (bool, a subclass of int, does not
+match: it becomes 1 / 0)."""
+
+_FIELD_CACHE: dict[type, tuple[str, ...] | None] = {}
+
+
+def _fields(value: Any) -> tuple[str, ...] | None:
+    """The field names of a decoded message (rosbags dataclass or mcap_ros2 object), or None;
+    looked up once per message class."""
     kind = type(value)
+    try:
+        return _FIELD_CACHE[kind]
+    except KeyError:
+        pass
     fields = getattr(kind, "__dataclass_fields__", None)
     if fields is None and hasattr(kind, "_full_text"):  # mcap_ros2's message classes
         fields = kind.__slots__
-    return fields
+    names = None if fields is None else tuple(f for f in fields if not f.startswith("__"))
+    _FIELD_CACHE[kind] = names
+    return names
 
 
 def _flatten_into(value: Any, name: str, out: list[tuple[str, Any]]) -> None:
+    if type(value) in _PLAIN:
+        out.append((name, value))
+        return
     fields = _fields(value)
     if fields is not None:
+        prefix = f"{name}." if name else ""
         for fname in fields:
-            if not fname.startswith("__"):
-                _flatten_into(getattr(value, fname), f"{name}.{fname}" if name else fname, out)
+            _flatten_into(getattr(value, fname), prefix + fname, out)
     elif isinstance(value, np.ndarray):
         items = value.tolist()
         if value.dtype == np.bool_:
             items = [int(v) for v in items]
         out.extend((f"{name}.{i}", v) for i, v in enumerate(items))
     elif isinstance(value, list | tuple | bytes | bytearray):
-        for i, item in enumerate(value):
-            _flatten_into(item, f"{name}.{i}", out)
+        if isinstance(value, bytes | bytearray) or (value and type(value[0]) in _PLAIN
+                                                    and all(type(v) in _PLAIN for v in value)):
+            out.extend((f"{name}.{i}", v) for i, v in enumerate(value))
+        else:
+            for i, item in enumerate(value):
+                _flatten_into(item, f"{name}.{i}", out)
     elif isinstance(value, bool | np.bool_):
         out.append((name, int(value)))
     elif isinstance(value, np.generic):
