@@ -2,8 +2,8 @@
 message package) fails, as in a ``pip install .`` without the ROS wheels.
 
 A directory first on PYTHONPATH holds packages of those names whose import raises
-ImportError; ``simulate``, ``metrics``, ``info``, ``plot``, ``export`` and the Python API must
-still exit 0.
+ImportError; ``simulate``, ``metrics``, ``info``, ``plot``, ``export`` (``--csv`` and ``--tidy``)
+and the Python API must still exit 0.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def test_blocker_works(no_ros_env: dict[str, str]) -> None:
 
 
 def test_offline_commands_without_ros(no_ros_env: dict[str, str], tmp_path: Path) -> None:
-    bag, plots, csv = tmp_path / "bag", tmp_path / "plots", tmp_path / "csv"
+    bag, plots, csv, tidy = (tmp_path / n for n in ("bag", "plots", "csv", "tidy"))
     cli = ("-m", "ddmr_formation_ros.cli.main")
     for args in (
         ("simulate", "--scenario", "circle", "--duration", "2", "--out", str(bag), "--quiet"),
@@ -56,6 +56,7 @@ def test_offline_commands_without_ros(no_ros_env: dict[str, str], tmp_path: Path
         ("info", str(bag)),
         ("plot", str(bag), "--out", str(plots), "--quiet"),
         ("export", str(bag), "--csv", str(csv)),
+        ("export", str(bag), "--tidy", "--out", str(tidy)),
         ("--help",),
     ):
         proc = _run(no_ros_env, *cli, *args)
@@ -63,6 +64,7 @@ def test_offline_commands_without_ros(no_ros_env: dict[str, str], tmp_path: Path
         assert "blocked" not in proc.stderr, (args, proc.stderr)
     assert (plots / "paths.png").is_file()
     assert any(csv.iterdir())
+    assert (tidy / "robot1.csv").is_file()
 
 
 def test_python_api_without_ros(no_ros_env: dict[str, str], tmp_path: Path) -> None:

@@ -92,13 +92,14 @@ def _pair(values: np.ndarray | None, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def robot_columns(run: RobotRun) -> dict[str, np.ndarray]:
-    """One robot's table as float64 columns, keyed by the names of :data:`COLUMNS`."""
+    """One robot's table as float64 columns, keyed by the names of :data:`COLUMNS`; ``t`` is
+    the double nearest to the stamp (stamp_ns / 1e9), which the CSV's exact text reads back as."""
     n = run.t.size
     e_x, e_y = tracking_errors(run.x, run.y, run.xd, run.yd)
     eta_r, eta_l = _pair(run.wheel_speed, n)
     eta_d_r, eta_d_l = _pair(run.speed_ref, n)
     tau_r, tau_l = _pair(run.torque, n)
-    values = (run.t, run.x, run.y, run.yaw, run.xd, run.yd, run.thetad, e_x, e_y,
+    values = (run.stamp_ns / 1e9, run.x, run.y, run.yaw, run.xd, run.yd, run.thetad, e_x, e_y,
               eta_r, eta_l, eta_d_r, eta_d_l, tau_r, tau_l)
     return {name: np.asarray(v, dtype=np.float64)
             for (name, _), v in zip(COLUMNS, values, strict=True)}

@@ -14,12 +14,15 @@ from rclpy.serialization import serialize_message
 
 from ddmr_formation_ros import conversions as conv
 from ddmr_formation_ros import wire
+from ddmr_formation_ros.analysis import metrics_from_run
 from ddmr_formation_ros.bag import export as export_mod
+from ddmr_formation_ros.bag import tidy as tidy_mod
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.export import csv_name, export_csv
 from ddmr_formation_ros.bag.info import bag_info, format_info
 from ddmr_formation_ros.bag.mcap_index import IndexUnusable, read_channels
 from ddmr_formation_ros.bag.reader import (
+    RobotRun,
     RunData,
     _read_run_indexed,
     _read_run_records,
@@ -27,6 +30,8 @@ from ddmr_formation_ros.bag.reader import (
     iter_messages,
     read_run,
 )
+from ddmr_formation_ros.bag.tidy import COLUMNS as TIDY_COLUMNS
+from ddmr_formation_ros.bag.tidy import export_tidy
 from ddmr_formation_ros.bag.writer import BagWriter
 from ddmr_formation_ros.core.types import Pose2D, SlotReference, WheelState
 
@@ -326,3 +331,126 @@ def test_export_grows_columns_for_longer_sequences(tmp_path: Path) -> None:
     assert all(len(r) == len(head) for r in rows)
     assert rows[0][head.index("name.2")] == "" and rows[1][head.index("name.2")] == "j2"
     assert rows[2][head.index("position.1")] == "2.0"
+
+
+# --------------------------------------------------------------------------- tidy export
+
+
+def _simulated(path: Path, scenario: str = "eight_disturbed", duration: float = 1.0) -> Path:
+    from ddmr_formation_ros.settings import load_settings
+    from ddmr_formation_ros.simulate import simulate
+
+    settings, _ = load_settings(scenario, None, {"scenario.duration": duration})
+    simulate(settings, path, show_progress=False)
+    return path
+
+
+def _expected_columns(r: RobotRun) -> dict[str, np.ndarray]:
+    """What the tidy table of robot r must hold, from read_run's arrays directly."""
+    return {"t": r.stamp_ns / 1e9, "x": r.x, "y": r.y, "yaw": r.yaw, "x_d": r.xd, "y_d": r.yd,
+            "yaw_d": r.thetad, "e_x": r.xd - r.x, "e_y": r.yd - r.y,
+            "eta_r": r.wheel_speed[:, 0], "eta_l": r.wheel_speed[:, 1],
+            "eta_d_r": r.speed_ref[:, 0], "eta_d_l": r.speed_ref[:, 1],
+            "tau_r": r.torque[:, 0], "tau_l": r.torque[:, 1]}
+
+
+def test_tidy_csv_holds_read_run_exactly(tmp_path: Path) -> None:
+    bag = _simulated(tmp_path / "bag")
+    result = export_tidy(bag, tmp_path / "tidy", show_progress=False, parquet=False)
+    run = read_run(bag)
+    assert sorted(p.name for p in (tmp_path / "tidy").iterdir()) == [
+        "robot1.csv", "robot2.csv", "robot3.csv"]
+    assert result.files == {n: [f"{n}.csv"] for n in run.names} and not result.parquet
+    for name, r in run.robots.items():
+        head, rows = read_csv(tmp_path / "tidy" / f"{name}.csv")
+        assert head == [c for c, _ in TIDY_COLUMNS] == list(_expected_columns(r))
+        assert len(rows) == result.rows[name] == r.t.size == 101
+        assert [row[0] for row in rows] == [export_mod.time_text(s) for s in r.stamp_ns]
+        got = np.array([[float(c) for c in row] for row in rows])
+        want = np.column_stack(list(_expected_columns(r).values()))
+        assert np.array_equal(got, want)  # every double exactly
+    m = metrics_from_run(run).robots["robot2"]  # the errors are the metrics' errors
+    head, rows = read_csv(tmp_path / "tidy" / "robot2.csv")
+    e_x = np.array([float(row[head.index("e_x")]) for row in rows])
+    e_y = np.array([float(row[head.index("e_y")]) for row in rows])
+    assert float(np.mean(e_x**2)) == m.mse_x and float(np.mean(e_y**2)) == m.mse_y
+
+
+def test_tidy_parquet_equals_the_csv(tmp_path: Path) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    bag = _simulated(tmp_path / "bag", "circle", 0.5)
+    result = export_tidy(bag, tmp_path / "tidy", show_progress=False)
+    assert result.parquet and result.files["robot1"] == ["robot1.csv", "robot1.parquet"]
+    run = read_run(bag)
+    for name, r in run.robots.items():
+        table = pq.read_table(tmp_path / "tidy" / f"{name}.parquet")
+        assert table.column_names == [c for c, _ in TIDY_COLUMNS]
+        for column, want in _expected_columns(r).items():
+            got = table.column(column).to_numpy()
+            assert got.dtype == np.float64 and np.array_equal(got, want), column
+        meta = table.schema.metadata
+        assert meta[b"column.e_x"].decode().endswith("(m)")
+
+
+def test_tidy_without_pyarrow(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    for name in ("pyarrow", "pyarrow.parquet"):
+        monkeypatch.setitem(sys.modules, name, None)  # import raises ImportError
+    assert not tidy_mod.parquet_available()
+    bag = _simulated(tmp_path / "bag", "circle", 0.3)
+    with pytest.raises(BagError, match="pyarrow"):
+        export_tidy(bag, tmp_path / "tidy", show_progress=False, parquet=True)
+    assert not (tmp_path / "tidy").exists()
+    result = export_tidy(bag, tmp_path / "tidy", show_progress=False)
+    assert not result.parquet
+    assert sorted(p.name for p in (tmp_path / "tidy").iterdir()) == [
+        "robot1.csv", "robot2.csv", "robot3.csv"]
+
+
+def test_tidy_missing_values_refusals_and_interrupt(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    odd_bag(tmp_path / "b")  # broken messages on /robot1/ground_truth, no torques of robot2
+    run = read_run(tmp_path / "b")
+    export_tidy(tmp_path / "b", tmp_path / "tidy", show_progress=False, parquet=False)
+    for name, r in run.robots.items():
+        head, rows = read_csv(tmp_path / "tidy" / f"{name}.csv")
+        cols = tidy_mod.robot_columns(r)
+        assert len(rows) == r.t.size
+        for j, column in enumerate(head):
+            for row, value in zip(rows, cols[column], strict=True):
+                assert row[j] == "" if math.isnan(value) else float(row[j]) == value
+    _, rows = read_csv(tmp_path / "tidy" / "robot2.csv")
+    assert all(row[-6:] == [""] * 6 for row in rows)  # no joint_states nor torques
+    _, rows = read_csv(tmp_path / "tidy" / "robot1.csv")
+    assert any(row[1] == "" for row in rows)  # the ground truth that did not decode
+    with pytest.raises(BagError, match="not empty"):
+        export_tidy(tmp_path / "b", tmp_path / "tidy", show_progress=False)
+    with pytest.raises(BagError, match="no robot"):
+        with BagWriter(tmp_path / "chatter") as bag:
+            h = bag.add_topic("/chatter", "std_msgs/msg/String")
+            bag.write(h, 5, b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00\x00")
+        export_tidy(tmp_path / "chatter", tmp_path / "none", show_progress=False)
+    calls = {"n": 0}
+    original = tidy_mod._csv_rows
+
+    def failing(*args: object) -> list:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return original(*args)
+
+    monkeypatch.setattr(tidy_mod, "_csv_rows", failing)
+    with pytest.raises(KeyboardInterrupt):
+        export_tidy(tmp_path / "b", tmp_path / "cut", show_progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "chatter", "tidy"]
+
+
+def test_tidy_progress_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = _simulated(tmp_path / "bag", "circle", 12.0)  # three slices of CHUNK_S
+    export_tidy(bag, tmp_path / "tidy", parquet=False)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("export bag: 5.0/12.0 s (42%)")
+    assert err[-1].startswith("export bag: 12.0/12.0 s (100%)")
+    export_tidy(bag, tmp_path / "quiet", show_progress=False, parquet=False)
+    assert capsys.readouterr().err == ""

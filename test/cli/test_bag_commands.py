@@ -104,6 +104,36 @@ def test_export_cli(bags: dict[str, Path], tmp_path: Path) -> None:
     assert [r[0] for r in rows[1:4]] == ["0.000000000", "0.010000000", "0.020000000"]
 
 
+def test_export_tidy_cli(bags: dict[str, Path], tmp_path: Path) -> None:
+    from ddmr_formation_ros.bag.tidy import COLUMNS, parquet_available
+
+    out = tmp_path / "tidy"
+    proc = run_cli("export", str(bags["eight"]), "--tidy", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    suffixes = [".csv", ".parquet"] if parquet_available() else [".csv"]
+    assert proc.stdout.splitlines() == [f"robot{i}: {out / f'robot{i}{s}'} (31 rows)"
+                                        for i in (1, 2, 3) for s in suffixes]
+    assert "export eight: 0.3/0.3 s (100%)" in proc.stderr
+    assert ("pyarrow is not importable" in proc.stderr) != parquet_available()
+    with open(out / "robot3.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == [name for name, _ in COLUMNS] and len(rows) == 32
+    assert all(cell != "" for row in rows[1:] for cell in row)  # simulate records everything
+    proc = run_cli("export", str(bags["eight"]), "--tidy", "--out", str(tmp_path / "q"),
+                   "--quiet")
+    assert proc.returncode == 0 and "export eight:" not in proc.stderr
+
+
+@pytest.mark.parametrize("args", [
+    ["--tidy"], ["--out", "DIR"], ["--tidy", "--out", "DIR", "--csv", "DIR2"],
+    ["--tidy", "--out", "DIR", "--topics", "/robot1/odom"], [],
+])
+def test_export_usage_errors(bags: dict[str, Path], tmp_path: Path, args: list[str]) -> None:
+    args = [str(tmp_path / a) if a.startswith("DIR") else a for a in args]
+    assert_one_line_error(run_cli("export", str(bags["circle"]), *args), "--")
+    assert sorted(tmp_path.iterdir()) == []
+
+
 # ------------------------------------------------------------------------------ bad input
 
 
@@ -152,7 +182,7 @@ def bad_bags(bags: dict[str, Path], tmp_path_factory: pytest.TempPathFactory
 
 
 @pytest.mark.parametrize("case", BAD)
-@pytest.mark.parametrize("command", ["info", "metrics", "compare", "export"])
+@pytest.mark.parametrize("command", ["info", "metrics", "compare", "export", "tidy"])
 def test_bad_bag(bad_bags: dict[str, tuple[Path, list[str]]], bags: dict[str, Path],
                  tmp_path: Path, command: str, case: str) -> None:
     path, words = bad_bags[case]
@@ -162,6 +192,7 @@ def test_bad_bag(bad_bags: dict[str, tuple[Path, list[str]]], bags: dict[str, Pa
         "metrics": ["metrics", str(path)],
         "compare": ["metrics", str(bags["circle"]), "--compare", str(path)],
         "export": ["export", str(path), "--csv", str(tmp_path / "out")],
+        "tidy": ["export", str(path), "--tidy", "--out", str(tmp_path / "out")],
     }[command]
     assert_one_line_error(run_cli(*args), *words)
     assert (snapshot(path) if path.exists() else None) == before
@@ -177,6 +208,9 @@ def test_unknown_topic_and_bag_without_robots(bags: dict[str, Path], tmp_path: P
     assert_one_line_error(run_cli("metrics", str(bags["circle"]), "--compare",
                                   str(bags["chatter"])), str(bags["chatter"]), "no robot")
     assert_one_line_error(run_cli("metrics", str(bags["chatter"]), "--json"), "no robot")
+    assert_one_line_error(run_cli("export", str(bags["chatter"]), "--tidy", "--out", str(out)),
+                          str(bags["chatter"]), "no robot")
+    assert not out.exists()
     out.mkdir()
     (out / "keep.txt").write_text("mine\n")
     assert_one_line_error(run_cli("export", str(bags["circle"]), "--csv", str(out)),
