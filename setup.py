@@ -29,8 +29,9 @@ setup(
         "mcap-ros2-support",
         "foxglove-sdk",
     ],
-    # Optional: ``ddmr-formation sweep`` runs on Dask (pip install .[sweep]).
-    extras_require={"sweep": ["dask", "distributed"]},
+    # Optional: ``ddmr-formation sweep`` runs on Dask (pip install .[sweep]);
+    # ``ddmr-formation export --tidy`` also writes Parquet with pyarrow (pip install .[parquet]).
+    extras_require={"sweep": ["dask", "distributed"], "parquet": ["pyarrow"]},
     python_requires=">=3.11",
     zip_safe=True,
     maintainer="ddmr_formation_ros maintainers",

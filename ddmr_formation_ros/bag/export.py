@@ -32,7 +32,8 @@ import numpy as np
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import open_bag
 
-__all__ = ["ExportResult", "csv_name", "export_csv", "flatten", "staged_directory", "time_text"]
+__all__ = ["ExportResult", "csv_name", "export_csv", "file_names", "flatten", "staged_directory",
+           "time_text"]
 
 _NS = 1_000_000_000
 
@@ -59,6 +60,21 @@ def csv_name(topic: str) -> str:
     """File name of a topic's CSV: the topic without its leading '/', '/' -> '__', '.csv'."""
     stem = topic.strip("/").replace("/", "__") or "_"
     return f"{stem}.csv"
+
+
+def file_names(topics: Iterable[str]) -> dict[str, str]:
+    """Each topic's CSV file name (:func:`csv_name`), made unique with ``_2``, ``_3``: '/a/b'
+    and '/a__b' would otherwise share one. The names never hold a '/'."""
+    out: dict[str, str] = {}
+    used: set[str] = set()
+    for topic in topics:
+        name, n = csv_name(topic), 1
+        while name in used:
+            n += 1
+            name = f"{csv_name(topic)[:-4]}_{n}.csv"
+        used.add(name)
+        out[topic] = name
+    return out
 
 
 def time_text(ns: int) -> str:
@@ -256,13 +272,7 @@ def export_csv(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
         writers: dict[str, _TopicCsv] = {}
         try:
             with staged_directory(target, bag_path) as tmp:
-                used: set[str] = set()
-                for topic in wanted:
-                    name, n = csv_name(topic), 1
-                    while name in used:  # '/a/b' and '/a__b' would share a name
-                        n += 1
-                        name = f"{csv_name(topic)[:-4]}_{n}.csv"
-                    used.add(name)
+                for topic, name in file_names(wanted).items():
                     writers[topic] = _TopicCsv(tmp, name)
                 skipped: dict[str, str] = {}
                 for topic, _, log_time, msg in opened.messages(wanted, skipped.__setitem__):

@@ -1,7 +1,8 @@
 """The analysis export of a bag: one table per robot, a row per control step, SI units.
 
 ``ddmr-formation export BAG --tidy --out DIR`` writes ``DIR/<robot>.csv`` (and
-``DIR/<robot>.parquet`` where pyarrow is importable) with the columns of :data:`COLUMNS`:
+``DIR/<robot>.parquet`` where pyarrow is importable; a '/' in a namespace becomes '__', as in
+:func:`.export.csv_name`) with the columns of :data:`COLUMNS`:
 the robot's pose and its slot's, the paper's tracking errors as ``metrics`` computes them,
 the measured wheel speeds and the controller's reference for them, and the commanded
 torques. The rows are those of :func:`~.reader.read_run` (the metrics' and plots' samples),
@@ -27,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ddmr_formation_ros.bag.errors import BagError
-from ddmr_formation_ros.bag.export import staged_directory, time_text
+from ddmr_formation_ros.bag.export import file_names, staged_directory, time_text
 from ddmr_formation_ros.bag.reader import RobotRun, read_run
 from ddmr_formation_ros.core.metrics import tracking_errors
 from ddmr_formation_ros.progress import Progress
@@ -160,13 +161,15 @@ def export_tidy(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
     bounds = {name: [0, *np.searchsorted(r.t, edges[:-1]).tolist(), r.t.size]
               for name, r in run.robots.items()}
     progress = Progress(f"export {bag_path.name}", end - start, enabled=show_progress)
-    files = {name: [f"{name}.csv"] + ([f"{name}.parquet"] if parquet else [])
-             for name in run.robots}
+    stems = {name: file[: -len(".csv")] for name, file in
+             zip(run.robots, file_names(f"/{n}" for n in run.robots).values(), strict=True)}
+    files = {name: [f"{stem}.csv"] + ([f"{stem}.parquet"] if parquet else [])
+             for name, stem in stems.items()}
     with staged_directory(target, bag_path) as tmp, ExitStack() as stack:
         writers = {name: csv.writer(stack.enter_context(
-                       open(tmp / f"{name}.csv", "w", newline="", encoding="utf-8")),
+                       open(tmp / f"{stem}.csv", "w", newline="", encoding="utf-8")),
                        lineterminator="\n")
-                   for name in run.robots}
+                   for name, stem in stems.items()}
         for w in writers.values():
             w.writerow([name for name, _ in COLUMNS])
         # a slice of bag time of every robot at a time: the progress is the bag time written
@@ -177,7 +180,7 @@ def export_tidy(bag: str | os.PathLike[str], directory: str | os.PathLike[str],
             progress.update(min(edge, end) - start)
         stack.close()
         if parquet:
-            for name in run.robots:
-                _write_parquet(tmp / f"{name}.parquet", tables[name])
+            for name, stem in stems.items():
+                _write_parquet(tmp / f"{stem}.parquet", tables[name])
     progress.done()
     return TidyResult(target, files, {n: int(r.t.size) for n, r in run.robots.items()}, parquet)

@@ -454,3 +454,19 @@ def test_tidy_progress_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert err[-1].startswith("export bag: 12.0/12.0 s (100%)")
     export_tidy(bag, tmp_path / "quiet", show_progress=False, parquet=False)
     assert capsys.readouterr().err == ""
+
+
+def test_tidy_file_names_of_nested_namespaces(tmp_path: Path) -> None:
+    with BagWriter(tmp_path / "b") as bag:
+        for robot in ("team/a", "team__a", ".."):
+            gt = bag.add_topic(f"/{robot}/ground_truth", ODOM)
+            ref = bag.add_topic(f"/{robot}/reference", REF)
+            for k in range(3):
+                bag.write(gt, k * MS, wire.encode_odometry(k * MS, "base_link", pose(k)))
+                bag.write(ref, k * MS, wire.encode_reference(k * MS, robot, slot(k)))
+    result = export_tidy(tmp_path / "b", tmp_path / "tidy", show_progress=False, parquet=False)
+    assert result.files == {"..": ["...csv"], "team/a": ["team__a.csv"],
+                            "team__a": ["team__a_2.csv"]}
+    assert sorted(p.name for p in (tmp_path / "tidy").iterdir()) == [
+        "...csv", "team__a.csv", "team__a_2.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "tidy"]
