@@ -893,6 +893,10 @@ def render_report(outcomes: Sequence[Outcome], options: Options, version: str) -
         lines += ["", f"The settled columns are the MSEs {window} (RobotMetrics.mse_x_settled, "
                       "mse_y_settled; '-' when the run is shorter); the targets apply to the "
                       "whole-run MSEs, as in the paper."]
+    lines += ["", "MSEs below 1e-24 m² and lengths below 1e-12 m are the rounding of doubles, "
+                  "not error: shown as `<1e-24` and `<1e-12`. A settling time is when |e| "
+                  "stays within 2 % of its peak, or of its steady level under noise "
+                  "(docs/model.md section 4)."]
     if any(o.seeds is not None for o in outcomes):
         lines += ["", *_seeds_section(main, options)]
     if outcomes:
