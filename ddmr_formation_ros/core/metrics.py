@@ -17,8 +17,8 @@ PRECISION_LENGTH = 1e-12
 """Lengths below this (m) are rounding, not error: the tables print them as ``<1e-12``.
 
 A position is a double of at most ~10 m here (the figure-eight's reach), so one rounding of it,
-or of the difference x_d - x, is eps * 10 m = 2.2e-15 m (eps = 2.2e-16); undisturbed runs,
-whose controller has the plant's exact model, end at 2e-15 .. 2e-14 m, that rounding
+or of the difference x_d - x, is eps * 10 m = 2.2e-15 m (eps = 2.2e-16); the undisturbed
+circle, whose controller has the plant's exact model, ends at 2e-15 .. 2e-14 m, that rounding
 carried through the integrator. The floor keeps a margin of about 500 over it (rounding
 that accumulates over the ~10^4 steps of a run as a random walk grows by sqrt(10^4) = 100),
 and stays far below every error the model makes (the undisturbed figure-eight's steady
