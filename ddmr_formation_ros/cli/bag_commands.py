@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..exit_codes import EXIT_FAILED
+from .common import add_command
 from .errors import CliError
 
 __all__ = ["cmd_export", "cmd_info", "register"]
@@ -59,7 +61,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     if result.short:
         print(f"ddmr-formation export: error: {args.bag}: fewer messages than the bag says it "
               f"holds: {', '.join(result.short)}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     return 0
 
 
@@ -81,12 +83,26 @@ def _export_tidy(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``info`` and ``export`` subcommands to the ``ddmr-formation`` parser."""
-    p = subparsers.add_parser("info", help="what a bag holds (like ros2 bag info)")
+    p = add_command(
+        subparsers, "info", func=cmd_info, help="what a bag holds (like ros2 bag info)",
+        description="Describe a bag as ros2 bag info does (files, size, storage, times, "
+        "message counts, topics), from metadata.yaml or the MCAP summary, then its "
+        "custom_data (scenario, seed, version, command).",
+        examples=("runs/circle", "runs/circle/circle_0.mcap --json"),
+    )
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.set_defaults(func=cmd_info)
 
-    p = subparsers.add_parser("export", help="export a bag's topics to CSV, one file per topic")
+    p = add_command(
+        subparsers, "export", func=cmd_export,
+        help="export a bag's topics to CSV, one file per topic",
+        description="Write one CSV file per topic of BAG into a new directory (a topic that "
+        "cannot be decoded is named on stderr and left out), or, with --tidy, one table per "
+        "robot for analysis (CSV, and Parquet where pyarrow is importable).",
+        examples=("runs/circle --csv csv/circle",
+                  "runs/circle --csv csv/odom --topics /robot1/odom /robot2/odom",
+                  "runs/circle --tidy --out tidy/circle"),
+    )
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("--csv", metavar="DIR",
                    help="directory to create for the CSV files (must not exist or be empty)")
@@ -98,4 +114,3 @@ def register(subparsers: Any) -> None:
                         "Parquet with pyarrow, into --out DIR")
     p.add_argument("--out", metavar="DIR", help="--tidy: directory to create")
     p.add_argument("--quiet", action="store_true", help="--tidy: no progress line")
-    p.set_defaults(func=cmd_export)
