@@ -1,9 +1,10 @@
-"""What every node of the graph shares: parameters, the lockstep start gate, timeouts, exit.
+"""What every node of the graph shares: parameters, identity, ending, the process loop.
 
 A node reads top to bottom: ``FormationNode.__init__`` declares every scenario parameter (with
 its description) and validates them with the same loader as ``simulate``; the subclass builds its
-core object, publishers and subscriptions; callbacks call the core. ``run_node`` is the whole
-``main()``: init, spin until the node says it is done, clean shutdown, exit status.
+core object, publishers and subscriptions and picks its time policy (nodes/lockstep.py,
+nodes/realtime.py); callbacks call the core. ``run_node`` is the whole ``main()``: init, spin
+until the node says it is done, clean shutdown, exit status.
 
 Exit status: 0 done, 2 bad parameter or input at start, 3 lockstep timeout, 4 the plant's state
 diverged (not finite), 130 interrupted (in real time, being stopped is the normal end: 0).
@@ -49,6 +50,7 @@ from ..settings import (
     settings_from_values,
     unused_gain_note,
 )
+from .lockstep import StartGate, StepWait
 from .rejects import RejectLog
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_TIMEOUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
@@ -64,9 +66,15 @@ class FormationNode(Node):
     In real time only the time keeper (the planner) ends a run; plants and controllers run
     until they are stopped (SIGINT, after which they exit 0).
 
+    The time policy is composed (nodes/lockstep.py, nodes/realtime.py): every node has a
+    :class:`~ddmr_formation_ros.nodes.lockstep.StartGate` (``gate``) and a
+    :class:`~ddmr_formation_ros.nodes.lockstep.StepWait` (``wait``, lockstep's timeouts);
+    a subclass adds the input policy of its time mode.
+
     Attributes:
         settings: the validated scenario settings.
         exit_code: None while running; set by ``finish`` or ``fail``.
+        k: the lockstep step the node is at (real time: the planner's tick count).
     """
 
     keeps_time = False
@@ -85,15 +93,9 @@ class FormationNode(Node):
         self._retuned: Settings | None = None
         self._exit_code: int | None = None
         self.rejects = RejectLog(self.get_logger().warning)
-        self._gate: list[tuple[Publisher, int]] = []
-        self._gate_open = False
-        self._pending: Callable[[], None] | None = None
         self._flush: list[Publisher] = []
-        self._retry = None
-        self._gate_started = time.monotonic()
-        self._waiting_since = time.monotonic()
-        self._waiting_for: Callable[[], str] | None = None
-        self._said_waiting = False
+        self.gate = StartGate(self)
+        self.wait = StepWait(self, self.gate, lambda message: self.fail(EXIT_TIMEOUT, message))
         self.lockstep = self.settings.scenario.time_mode == "lockstep"
         sc = self.settings.scenario
         self.clock = proto.StepClock.of(sc)
@@ -166,61 +168,6 @@ class FormationNode(Node):
             )
         return ns
 
-    def subscribers_expected(self, consumers: int) -> int:
-        """Matched subscriptions a publisher waits for: its consumers, plus the recorder."""
-        return consumers + (1 if self.settings.graph.record else 0)
-
-    # -- the start gate -------------------------------------------------------------------
-    def gate_on(self, publisher: Publisher, consumers: int) -> None:
-        """Step 0 waits until ``publisher`` has its consumers (and the recorder) matched."""
-        self._gate.append((publisher, self.subscribers_expected(consumers)))
-
-    def gate_open(self) -> bool:
-        """True once every gated publisher is matched (stays True)."""
-        if not self._gate_open:
-            self._gate_open = all(p.get_subscription_count() >= n for p, n in self._gate)
-            if self._gate_open:
-                self.get_logger().info("all peers matched: starting")
-        return self._gate_open
-
-    def when_open(self, action: Callable[[], None]) -> None:
-        """Run ``action`` now if the gate is open, else as soon as it opens (10 ms polling)."""
-        if self.gate_open():
-            action()
-            return
-        self._pending = action
-        if self._retry is None:
-            self._retry = self.create_timer(0.01, self._retry_pending)
-
-    def _retry_pending(self) -> None:
-        if self.exit_code is None and self.gate_open():
-            self.destroy_timer(self._retry)
-            self._retry = None
-            action, self._pending = self._pending, None
-            if action is not None:
-                action()
-
-    def gate_missing(self) -> str:
-        """Which publishers still lack subscribers, for the start timeout message."""
-        return ", ".join(
-            f"{p.topic_name} ({p.get_subscription_count()}/{n} subscribers)"
-            for p, n in self._gate
-            if p.get_subscription_count() < n
-        )
-
-    # -- lockstep waiting -----------------------------------------------------------------
-    def is_current(self, topic: str, stamp: int) -> bool:
-        """True if a message stamped ``stamp`` (ns) belongs to this node's current step;
-        otherwise it is rejected (rate-limited warning): a stale or repeated message of a past
-        step, or one of a step not reached yet (in lockstep no input can be ahead)."""
-        expected = self.clock.stamp(self.k)
-        if stamp == expected:
-            return True
-        when = "a past step" if stamp < expected else "a step not reached yet"
-        self.rejects.reject(topic, f"stamped {stamp * 1e-9:.3f} s, from {when} "
-                                   f"(expected {expected * 1e-9:.3f} s)")
-        return False
-
     def topic(self, name: str) -> str:
         """Full name of a topic of this node (wheel_torque_cmd -> /robot1/wheel_torque_cmd)."""
         return self.resolve_topic_name(name)
@@ -241,56 +188,18 @@ class FormationNode(Node):
             return False
         return True
 
-    def waiting(self, describe: Callable[[], str] | None) -> None:
-        """Say what the node now waits for (None: nothing); restarts the timeout clock."""
-        self._waiting_for = describe
-        self._waiting_since = time.monotonic()
-
+    # -- lockstep steps --------------------------------------------------------------------
     def check_timeouts(self) -> None:
-        """Fail with a message naming the missing input when a lockstep wait took too long."""
-        if not self.lockstep or self.exit_code is not None:
-            return
-        now = time.monotonic()
-        if not self._said_waiting:
-            self._said_waiting = True
-            self.say_what_it_waits_for()
-        if not self._gate_open:
-            if now - self._gate_started > self.settings.graph.start_timeout:
-                # Name the unmatched subscribers and the step-0 inputs not come (a publisher's
-                # node that never started leaves its subscribers matched but waiting).
-                missing = self.gate_missing()
-                what = "; ".join([*([f"peers: {missing}"] if missing else []),
-                                  *([self._waiting_for()] if self._waiting_for else [])])
-                self.fail(
-                    EXIT_TIMEOUT,
-                    f"timed out after {self.settings.graph.start_timeout:g} s waiting for {what}",
-                )
-            return
-        # A peer still starting (its gate not open yet) holds every node at step 0 or 1 (the
-        # planner couples all robots each step): those waits are the start, bounded by
-        # graph.start_timeout as well.
-        timeout = self.settings.scenario.step_timeout
-        if self.k <= 1:
-            timeout = max(timeout, self.settings.graph.start_timeout)
-        if self._waiting_for is not None and now - self._waiting_since > timeout:
-            self.fail(
-                EXIT_TIMEOUT, f"timed out after {timeout:g} s waiting for {self._waiting_for()}"
-                f"{self.rejects.summary()}"
-            )
+        """Lockstep: fail with a message naming the missing input when a wait took too long
+        (:class:`~ddmr_formation_ros.nodes.lockstep.StepWait`; run_nodes calls it every
+        HOUSEKEEPING_PERIOD)."""
+        if self.lockstep and self.exit_code is None:
+            self.wait.check()
 
-    def say_what_it_waits_for(self) -> None:
-        """Log once, at the start of a lockstep run, which peers and inputs step 0 waits for
-        (a node started alone otherwise waits silently for graph.start_timeout)."""
-        if self.gate_open():
-            return
-        inputs = ", ".join(sorted({s.topic_name for s in self.subscriptions}))
-        missing = self.gate_missing()
-        first = self._waiting_for() if self._waiting_for else ""
-        self.get_logger().info(
-            f"lockstep: waiting up to {self.settings.graph.start_timeout:g} s for the peers: "
-            f"subscribers of {missing or 'nothing'}; publishers of {inputs or 'nothing'}"
-            f"{f'; first input {first}' if first else ''}"
-        )
+    def next_step(self) -> None:
+        """Lockstep: on to step k + 1, whose inputs the step timeout now waits for."""
+        self.k += 1
+        self.wait.expect()
 
     # -- ending ---------------------------------------------------------------------------
     def finish(self, publishers: Sequence[Publisher] = ()) -> None:

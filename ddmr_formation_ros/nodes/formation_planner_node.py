@@ -22,8 +22,6 @@ from typing import Any
 
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock as RosClock
-from rclpy.clock import ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -34,7 +32,9 @@ from .. import wire
 from ..core.types import Pose2D
 from ..settings import Settings
 from .base import EXIT_DIVERGED, FormationNode, finite, run_node
-from .pacing import Pacer
+from .lockstep import LockstepInputs
+from .pacing import PacedSteps
+from .realtime import LatestInputs
 
 
 class FormationPlannerNode(FormationNode):
@@ -72,16 +72,23 @@ class FormationPlannerNode(FormationNode):
         self.pubs = {**{proto.robot_topic(r, proto.REFERENCE): p for r, p in self.ref_pubs.items()},
                      **self.graph_pubs}
         for p in self.ref_pubs.values():
-            self.gate_on(p, consumers=1)  # the robot's controller
+            self.gate.add(p, consumers=1)  # the robot's controller
         for p in self.graph_pubs.values():
-            self.gate_on(p, consumers=0)  # only the recorder, when there is one
-        self.truth: dict[int, dict[str, Pose2D]] = {}
+            self.gate.add(p, consumers=0)  # only the recorder, when there is one
+        topics = {r: proto.robot_topic(r, proto.GROUND_TRUTH) for r in self.robots}
+        if self.lockstep:
+            self.truths = LockstepInputs(self, topics, self.step_in)
+            pace = s.scenario.pace
+            self.publish_paced = (PacedSteps(self, pace, self.publish_step) if pace > 0
+                                  else self.publish_step)
+        else:
+            self.truths = LatestInputs(self, topics)  # a robot keeps its last good position
+        receive = self.truths.receive
         for r in self.robots:
             self.create_subscription(
-                Odometry, proto.robot_topic(r, proto.GROUND_TRUTH),
-                lambda data, r=r: self.on_ground_truth(r, data), inputs, raw=True,
+                Odometry, topics[r],
+                lambda data, r=r: receive(r, data, wire.decode_odometry), inputs, raw=True,
             )
-        self.latest: dict[str, tuple[int, Pose2D]] = {}
         self.tracking: set[str] = set()  # real time: robots whose controller tracks its slot
         self.command_subs = [] if self.lockstep else [
             self.create_subscription(
@@ -92,15 +99,12 @@ class FormationPlannerNode(FormationNode):
         ]
         self.t0: float | None = None
         self.last_tick = 0.0
-        pace = s.scenario.pace
-        self.pacer = Pacer(pace) if self.lockstep and pace > 0 else None
-        self.steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.warm_up()
         stamp = 0 if self.lockstep else self.get_clock().now().nanoseconds
         for topic, msg in self.messages.static(stamp):  # transient local: late joiners get it
             self.pubs[topic].publish(msg)
         if self.lockstep:
-            self.waiting(self.describe_missing)
+            self.wait.expect()
         else:
             self.create_timer(s.scenario.control_period, self.realtime_tick)
 
@@ -114,52 +118,9 @@ class FormationPlannerNode(FormationNode):
         truth = [(0, Pose2D(r.x, r.y, r.theta, 0.0, 0.0)) for r in slots]
         proto.PlannerMessages(self.settings).step(0, 0, state, refs, truth)
 
-    def describe_missing(self) -> str:
-        have = self.truth.get(self.clock.stamp(self.k), {})
-        missing = [proto.robot_topic(r, proto.GROUND_TRUTH) for r in self.robots if r not in have]
-        return f"{', '.join(missing)} stamped {self.clock.stamp(self.k) * 1e-9:.3f} s"
-
-    def on_ground_truth(self, robot: str, data: bytes) -> None:
-        """A ground truth that cannot be used is rejected (rate-limited warning): lockstep
-        waits on for a good one of t_k, real time keeps the robot's last good position."""
-        topic = proto.robot_topic(robot, proto.GROUND_TRUTH)
-        try:
-            stamp, pose = wire.decode_odometry(data)
-        except ValueError as exc:
-            self.rejects.reject(topic, str(exc))
-            return
-        if not self.lockstep:
-            self.latest[robot] = (stamp, pose)
-            return
-        if not self.is_current(topic, stamp):
-            return
-        have = self.truth.setdefault(stamp, {})
-        if robot in have:  # the first message of a step counts, as in the plant
-            self.rejects.reject(topic, f"a second message stamped {stamp * 1e-9:.3f} s")
-            return
-        have[robot] = pose
-        if len(have) == len(self.robots):
-            del self.truth[stamp]
-            truth = [(stamp, have[r]) for r in self.robots]
-            self.when_open(lambda: self.publish_paced(stamp, truth))
-
-    def publish_paced(self, stamp: int, truth: list[tuple[int, Pose2D]]) -> None:
-        """Lockstep: publish step k (stamped ``stamp``, int ns) now, or, with a pace, once the
-        wall clock reaches t0 + t_k / pace (a one-shot steady-clock timer; the node does not
-        count that wait against scenario.step_timeout: every input of the step is in)."""
-        delay = self.pacer.delay(stamp * 1e-9) if self.pacer is not None else 0.0
-        if delay <= 0.0:
-            self.publish_step(stamp, truth)
-            return
-        self.waiting(None)
-        timer = None
-
-        def due() -> None:
-            self.destroy_timer(timer)
-            if self.exit_code is None:
-                self.publish_step(stamp, truth)
-
-        timer = self.create_timer(delay, due, clock=self.steady)
+    def step_in(self, stamp: int, have: dict[str, Pose2D]) -> None:
+        """Lockstep: every robot's ground truth of t_k is in: publish step k (paced)."""
+        self.publish_paced(stamp, [(stamp, have[r]) for r in self.robots])
 
     def on_command(self, robot: str, data: bytes) -> None:
         """Real time, before the start: a command with a wheel-speed reference means the
@@ -182,7 +143,7 @@ class FormationPlannerNode(FormationNode):
             return
         now = time.monotonic()
         if self.t0 is None:
-            if len(self.latest) < len(self.robots) or not self.gate_open():
+            if not self.truths.complete() or not self.gate.is_open():
                 return
             if len(self.tracking) < len(self.robots):
                 self.publish_hold(self.get_clock().now().nanoseconds)
@@ -193,7 +154,8 @@ class FormationPlannerNode(FormationNode):
             self.t0 = self.last_tick = now
         dt, self.last_tick = now - self.last_tick, now
         stamp = self.get_clock().now().nanoseconds
-        self.publish_step(stamp, [self.latest[r] for r in self.robots], dt)
+        latest = self.truths.latest
+        self.publish_step(stamp, [latest[r] for r in self.robots], dt)
 
     def retune(self, settings: Settings) -> None:
         """A new formation feedback gain from this step on (s and its rate carry on)."""
@@ -225,11 +187,9 @@ class FormationPlannerNode(FormationNode):
             print(f"progress t={t:.3f}", flush=True)
         done = self.k >= self.steps if self.lockstep else t >= self.settings.scenario.duration
         if done:
-            self.waiting(None)
             self.finish(list(self.pubs.values()))
             return
-        self.k += 1
-        self.waiting(self.describe_missing)
+        self.next_step()
 
 
 def main(args: list[str] | None = None) -> None:

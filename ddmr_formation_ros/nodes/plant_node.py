@@ -18,6 +18,7 @@ from sensor_msgs.msg import JointState
 from .. import protocol as proto
 from .. import wire
 from .base import EXIT_BAD_INPUT, EXIT_DIVERGED, FormationNode, run_node
+from .lockstep import LockstepInput
 
 
 class PlantNode(FormationNode):
@@ -36,26 +37,33 @@ class PlantNode(FormationNode):
             proto.ODOM: self.create_publisher(Odometry, proto.ODOM, qos),
             proto.JOINT_STATES: self.create_publisher(JointState, proto.JOINT_STATES, qos),
         }
-        self.create_subscription(JointState, proto.TORQUE_CMD, self.on_command, inputs, raw=True)
-        self.command_topic = self.topic(proto.TORQUE_CMD)
-        self.gate_on(self.pubs[proto.GROUND_TRUTH], consumers=1)  # the planner
+        self.gate.add(self.pubs[proto.GROUND_TRUTH], consumers=1)  # the planner
         odom_consumers = proto.odom_consumers(  # the controller (and SBC followers' ones)
             self.settings.controller_mode, self.settings.robots, self.robot
         )
-        self.gate_on(self.pubs[proto.ODOM], consumers=odom_consumers)
-        self.gate_on(self.pubs[proto.JOINT_STATES], consumers=1)  # the controller
+        self.gate.add(self.pubs[proto.ODOM], consumers=odom_consumers)
+        self.gate.add(self.pubs[proto.JOINT_STATES], consumers=1)  # the controller
+        command_topic = self.topic(proto.TORQUE_CMD)
+        if self.lockstep:
+            self.command = LockstepInput(self, command_topic, wire.decode_torque_command,
+                                         self.apply_command)
+            receive = self.command.receive
+        else:
+            self.command_topic = command_topic
+            receive = self.hold_command
+        self.create_subscription(JointState, proto.TORQUE_CMD, receive, inputs, raw=True)
         self.latest_command = (0.0, 0.0)
         self.t = 0.0  # the plant's own sim time (s)
         self.last_tick: float | None = None
         self.command_time = -math.inf
         if self.lockstep:
-            self.when_open(self.publish_state)
+            self.gate.when_open(self.publish_state)
         else:
             # With a recorder taking part (graph.record, as launch sets it) real time starts
             # ticking once the planner, the controller and the recorder are matched, so the
             # bag holds the run from its first tick; a plant run alone starts at once.
             if self.settings.graph.record:
-                self.when_open(self.start_realtime)
+                self.gate.when_open(self.start_realtime)
             else:
                 self.start_realtime()
 
@@ -63,38 +71,21 @@ class PlantNode(FormationNode):
         """Tick every control period of the wall clock from now on."""
         self.create_timer(self.period, self.realtime_tick)
 
-    def publish_state(self) -> None:
-        stamp = self.clock.stamp(self.k)
-        for name, msg in self.messages(stamp):
-            self.pubs[name].publish(msg)
-        self.waiting(
-            lambda: (
-                f"{self.get_namespace()}/{proto.TORQUE_CMD} stamped "
-                f"{self.clock.stamp(self.k) * 1e-9:.3f} s"
-            )
-        )
-
     def messages(self, stamp: int) -> list[tuple[str, bytes]]:
         """Rule 1: this robot's serialized ground_truth, odom and joint_states at ``stamp``."""
         return proto.plant_messages(stamp, self.robot, self.unit.sample(), self.covariance)
 
     # -- lockstep ---------------------------------------------------------------------------
-    def on_command(self, data: bytes) -> None:
-        """A command that cannot be used (see wire.decode_torque_command) is rejected: lockstep
-        waits on for a good one of t_k; real time holds the last good one, then zero torque."""
-        try:
-            stamp, tau = wire.decode_torque_command(data)
-        except ValueError as exc:
-            self.rejects.reject(self.command_topic, str(exc))
-            return
-        if not self.lockstep:
-            self.latest_command = tau
-            self.command_time = time.monotonic()
-            return
-        if not self.is_current(self.command_topic, stamp):
-            return
+    def publish_state(self) -> None:
+        """Step k's ground_truth, odom and joint_states; then wait for its command."""
+        for name, msg in self.messages(self.clock.stamp(self.k)):
+            self.pubs[name].publish(msg)
+        self.wait.expect()
+
+    def apply_command(self, stamp: int, tau: tuple[float, float]) -> None:
+        """The command of step k (stamped t_k): hold it over the period, integrate to
+        t_(k+1) and publish that step (the last step's command ends the run)."""
         if self.k >= self.steps:
-            self.waiting(None)
             self.finish(list(self.pubs.values()))
             return
         self.unit.apply(tau[0], tau[1], self.k * self.period, self.period)
@@ -116,6 +107,16 @@ class PlantNode(FormationNode):
         return False
 
     # -- real time --------------------------------------------------------------------------
+    def hold_command(self, data: bytes) -> None:
+        """The latest good command, applied until graph.input_timeout after it came; one
+        that cannot be used (see wire.decode_torque_command) is rejected."""
+        try:
+            _, self.latest_command = wire.decode_torque_command(data)
+        except ValueError as exc:
+            self.rejects.reject(self.command_topic, str(exc))
+            return
+        self.command_time = time.monotonic()
+
     def realtime_tick(self) -> None:
         """Integrate over the wall time since the last tick with the latest command, publish.
 
