@@ -17,9 +17,9 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from rclpy.publisher import Publisher
-
 if TYPE_CHECKING:
+    from rclpy.publisher import Publisher
+
     from .base import FormationNode
 
 Decode = Callable[[bytes], tuple[int, Any]]
