@@ -52,7 +52,7 @@ else:  # the zstd module rosbags uses (a dependency of rosbags)
     from backports import zstd
 
 __all__ = [
-    "CHUNK_HEAD", "DEFAULT_CHUNK_SIZE", "FOOTER_SIZE", "MAGIC", "MESSAGE_HEAD",
+    "CHUNK_HEAD", "FOOTER_SIZE", "MAGIC", "MESSAGE_HEAD",
     "MESSAGE_INDEX_ENTRY", "MESSAGE_INDEX_HEAD", "RECORD_HEAD", "McapFile", "Opcode",
     "chunk_records_start",
 ]
@@ -81,9 +81,6 @@ _MESSAGE_BODY = MESSAGE_HEAD.size - RECORD_HEAD.size
 
 _INDEX_BODY = MESSAGE_INDEX_HEAD.size - RECORD_HEAD.size
 """A MessageIndex record's length without its entries."""
-
-DEFAULT_CHUNK_SIZE = 768 * 1024
-"""Default chunk size (bytes, uncompressed): mcap's ``DefaultChunkSize``, rosbag2's default."""
 
 _OP_MESSAGE = int(Opcode.MESSAGE)
 _OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
@@ -133,8 +130,8 @@ class McapFile:
     def __init__(
         self,
         file: Path,
-        compression: str = "none",
-        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        compression: str,
+        chunk_size: int,
         library: str | None = None,
     ) -> None:
         """Create ``file`` (must not exist) and write the MCAP magic and header.

@@ -142,7 +142,7 @@ def parse_profiles(topic: str, value: str | Sequence[object] | None) -> list[Qos
         if not isinstance(value, list):
             raise TypeError("not a YAML list")
         return [_profile(item) for item in value]
-    except Exception as err:
+    except Exception as err:  # a malformed profile raises KeyError, TypeError, YAMLError, ...
         raise BagError(
             f"{topic}: offered_qos_profiles is not a list of QoS profiles "
             f"({type(err).__name__}: {err})"

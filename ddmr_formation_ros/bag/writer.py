@@ -59,7 +59,7 @@ from types import TracebackType
 
 from ddmr_formation_ros.bag import _rosbags
 from ddmr_formation_ros.bag.errors import BagError
-from ddmr_formation_ros.bag.mcap_format import DEFAULT_CHUNK_SIZE, McapFile
+from ddmr_formation_ros.bag.mcap_format import McapFile
 from ddmr_formation_ros.bag.metadata import dump_metadata, dump_yaml, write_metadata
 from ddmr_formation_ros.bag.qos import (
     QosSpec,
@@ -68,6 +68,7 @@ from ddmr_formation_ros.bag.qos import (
     profiles_text,
     qos_yaml,
 )
+from ddmr_formation_ros.params import COMPRESSIONS, default
 
 ROS_DISTRO = "jazzy"
 """Distribution recorded in the bag metadata."""
@@ -75,11 +76,13 @@ ROS_DISTRO = "jazzy"
 BAG_VERSION = 9
 """rosbag2 metadata version written by Jazzy."""
 
+DEFAULT_CHUNK_SIZE: int = default("bag.chunk_size")
+"""Default chunk size (bytes, uncompressed): mcap's ``DefaultChunkSize``, rosbag2's default."""
+
 MIN_SPLIT_SIZE = 1024
 """Smallest ``max_bag_size`` (bytes): rosbag2_storage_mcap's ``get_minimum_split_file_size``."""
 
-COMPRESSIONS = ("none", "zstd")
-"""Chunk compressions: ``none`` or ``zstd`` (per-chunk MCAP compression)."""
+# COMPRESSIONS (from the schema, params.py): ``none`` or ``zstd`` (per-chunk MCAP compression).
 
 __all__ = [
     "BAG_VERSION",
@@ -191,7 +194,7 @@ def message_definition(msgtype: str) -> str:
         pass
     try:
         text = _rosbags.msgdef_text(msgtype)
-    except Exception as err:
+    except Exception as err:  # rosbags raises several types (its own, KeyError) for one
         raise BagError(f"unknown message type {msgtype!r}: {err}") from None
     return text
 
@@ -205,7 +208,7 @@ def type_hash(msgtype: str) -> str:
     """
     try:
         return _rosbags.rihs01(msgtype)
-    except Exception as err:
+    except Exception as err:  # rosbags raises several types (its own, KeyError) for one
         raise BagError(f"unknown message type {msgtype!r}: {err}") from None
 
 
