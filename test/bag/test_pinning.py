@@ -1,13 +1,15 @@
-"""What the bag writer relies on from rosbags internals, and the constraints file.
+"""What the bag writer relies on from rosbags and the mcap library, and the constraints file.
 
-``bag/writer.py`` builds on names rosbags' MCAP storage does not export publicly
-(``PendingChunk``, ``write_record``, ``McapWriter``'s attributes ...). A rosbags release that
-changes them fails here, naming the package and the name, instead of in a recording.
+The MCAP container is written with the mcap library's records (``bag/mcap_format.py``: their
+fields, ``RecordBuilder``, ``Opcode``); rosbags is used only through ``bag/_rosbags.py``
+(its type store). A release that changes what is used fails here, naming the package and the
+name, instead of in a recording.
 """
 
 from __future__ import annotations
 
 import ast
+import dataclasses
 import inspect
 import re
 from pathlib import Path
@@ -15,61 +17,85 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-WRITER = ROOT / "ddmr_formation_ros" / "bag" / "writer.py"
+BAG = ROOT / "ddmr_formation_ros" / "bag"
 
-# name in rosbags.rosbag2.storage_mcap -> the parameters the writer passes (in order)
-SIGNATURES = {
-    "PendingChunk": ["message_start_time", "message_end_time", "bio", "msgs"],
-    "write_record": ["bio", "op_", "record"],
-    "write_string": ["bio", "string"],
-    "write_channel": ["bio", "channel", "schemas"],
-    "write_schema": ["bio", "schema"],
-    "Channel": ["id", "schema", "topic", "message_encoding", "metadata"],
-    "Schema": ["id", "name", "encoding", "data"],
-    "McapWriter": ["path", "compression"],
+WRITER_SIDE = ("writer.py", "reindex.py", "mcap_format.py", "qos.py", "metadata.py")
+"""The writer and reindex's modules: none of them imports rosbags (``_rosbags.py`` does)."""
+
+# mcap.records class -> the fields mcap_format.py fills (a dataclass's fields, in order)
+RECORD_FIELDS = {
+    "Header": ["profile", "library"],
+    "Schema": ["id", "data", "encoding", "name"],
+    "Channel": ["id", "topic", "message_encoding", "metadata", "schema_id"],
+    "Chunk": ["compression", "data", "message_end_time", "message_start_time",
+              "uncompressed_crc", "uncompressed_size"],
+    "ChunkIndex": ["chunk_length", "chunk_start_offset", "compression", "compressed_size",
+                   "message_end_time", "message_index_length", "message_index_offsets",
+                   "message_start_time", "uncompressed_size"],
+    "Metadata": ["name", "metadata"],
+    "MetadataIndex": ["offset", "length", "name"],
+    "DataEnd": ["data_section_crc"],
+    "Statistics": ["attachment_count", "channel_count", "channel_message_counts",
+                   "chunk_count", "message_count", "message_end_time", "message_start_time",
+                   "metadata_count", "schema_count"],
+    "SummaryOffset": ["group_opcode", "group_start", "group_length"],
+    "Footer": ["summary_start", "summary_offset_start", "summary_crc"],
 }
-MCAP_WRITER_METHODS = ("close", "close_chunk", "write", "add_connection")
-MCAP_WRITER_ATTRIBUTES = ("bio", "chunk", "chunks", "schemas", "channels", "compression",
-                          "compressor", "message_start_time", "message_end_time",
-                          "channel_stats")
 
 
-def _imported_from_storage() -> set[str]:
-    """The names writer.py imports from rosbags.rosbag2.storage_mcap."""
-    tree = ast.parse(WRITER.read_text(encoding="utf-8"))
-    return {alias.name for node in ast.walk(tree)
-            if isinstance(node, ast.ImportFrom) and node.module == "rosbags.rosbag2.storage_mcap"
-            for alias in node.names}
+def _rosbags_imports(path: Path) -> list[str]:
+    """The rosbags modules ``path`` imports."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    found = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    found += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    return [m for m in found if m.split(".")[0] == "rosbags"]
 
 
-def test_every_internal_name_the_writer_imports_is_checked() -> None:
-    assert _imported_from_storage() <= set(SIGNATURES), (
-        "bag/writer.py imports rosbags internals this test does not check: "
-        f"{sorted(_imported_from_storage() - set(SIGNATURES))}")
+@pytest.mark.parametrize("name", WRITER_SIDE)
+def test_the_writer_side_uses_rosbags_only_through_one_file(name: str) -> None:
+    assert not _rosbags_imports(BAG / name), (
+        f"bag/{name} imports {_rosbags_imports(BAG / name)}: use bag/_rosbags.py")
 
 
-@pytest.mark.parametrize("name", sorted(SIGNATURES))
-def test_rosbags_internal_exists_with_the_signature_used(name: str) -> None:
-    import rosbags
-    from rosbags.rosbag2 import storage_mcap
+def test_rosbags_type_store_offers_what_the_writer_uses() -> None:
+    from rosbags.typesys import Stores, get_typestore
 
-    version = getattr(rosbags, "__version__", "") or _version("rosbags")
-    obj = getattr(storage_mcap, name, None)
-    assert obj is not None, f"rosbags {version}: rosbags.rosbag2.storage_mcap.{name} is gone"
-    params = [p for p in inspect.signature(obj).parameters if p != "self"]
-    assert params == SIGNATURES[name], (
-        f"rosbags {version}: rosbags.rosbag2.storage_mcap.{name}{inspect.signature(obj)} "
-        f"changed (bag/writer.py passes {SIGNATURES[name]})")
+    store = get_typestore(Stores.ROS2_JAZZY)
+    version = _version("rosbags")
+    for method, params in (("generate_msgdef", ["typename", "ros_version"]),
+                           ("hash_rihs01", ["typ"])):
+        found = list(inspect.signature(getattr(store, method)).parameters)
+        assert found[:len(params)] == params, (
+            f"rosbags {version}: Typestore.{method}{inspect.signature(getattr(store, method))} "
+            f"changed (bag/_rosbags.py passes {params})")
 
 
-def test_rosbags_mcap_writer_members_used() -> None:
-    from rosbags.rosbag2.storage_mcap import McapWriter
+@pytest.mark.parametrize("name", sorted(RECORD_FIELDS))
+def test_mcap_record_has_the_fields_used(name: str) -> None:
+    from mcap import records
 
-    missing = [m for m in MCAP_WRITER_METHODS if not callable(getattr(McapWriter, m, None))]
-    assert not missing, f"rosbags: McapWriter lost {missing}, which bag/writer.py overrides"
-    source = inspect.getsource(McapWriter.__init__)
-    gone = [a for a in MCAP_WRITER_ATTRIBUTES if f"self.{a}" not in source]
-    assert not gone, f"rosbags: McapWriter.__init__ no longer sets {gone} (bag/writer.py uses)"
+    version = _version("mcap")
+    cls = getattr(records, name, None)
+    assert cls is not None, f"mcap {version}: mcap.records.{name} is gone"
+    fields = [f.name for f in dataclasses.fields(cls)]
+    assert fields == RECORD_FIELDS[name], (
+        f"mcap {version}: mcap.records.{name} fields {fields} changed "
+        f"(bag/mcap_format.py fills {RECORD_FIELDS[name]})")
+    assert callable(getattr(cls, "write", None)), f"mcap {version}: {name}.write is gone"
+
+
+def test_mcap_builder_opcodes_and_sizes() -> None:
+    from mcap.data_stream import RecordBuilder
+
+    from ddmr_formation_ros.bag import mcap_format as m
+
+    builder = RecordBuilder()
+    builder.write_prefixed_string("ab")
+    assert builder.end() == b"\x02\x00\x00\x00ab"
+    assert m.MAGIC == b"\x89MCAP0\r\n" and m.FOOTER_SIZE == 1 + 8 + 8 + 8 + 4
+    assert (m.Opcode.MESSAGE, m.Opcode.CHUNK, m.Opcode.MESSAGE_INDEX) == (0x05, 0x06, 0x07)
+    assert (m.RECORD_HEAD.size, m.MESSAGE_HEAD.size, m.MESSAGE_INDEX_HEAD.size,
+            m.MESSAGE_INDEX_ENTRY.size, m.CHUNK_HEAD.size) == (9, 31, 15, 16, 41)
 
 
 def _version(name: str) -> str:
