@@ -29,7 +29,6 @@ import numpy as np
 
 from .analysis import metrics_from_run
 from .bag.reader import RobotRun, RunData, read_run
-from .provenance import SCENARIO_KEY, read_custom_data
 
 if TYPE_CHECKING:
     import pandas
@@ -50,39 +49,9 @@ def _pair(values: FloatArray | None, size: int) -> FloatArray:
     return values
 
 
-@dataclass(frozen=True)
-class Robot:
-    """One robot's samples, one row per stamp (frame world, SI units).
-
-    Attributes:
-        name: e.g. ``robot1``.
-        t: stamps (s).
-        x, y, yaw: actual pose of the axle midpoint (m, m, rad).
-        x_d, y_d, theta_d: the slot's desired pose (m, m, rad).
-        e_x, e_y: tracking errors x_d - x, y_d - y (m).
-        wheel_speed: measured wheel speeds [right, left] (rad/s), shape (N, 2); NaN where
-            missing.
-        torque: commanded wheel torques [right, left] (N m), shape (N, 2); NaN where missing.
-    """
-
-    name: str
-    t: FloatArray
-    x: FloatArray
-    y: FloatArray
-    yaw: FloatArray
-    x_d: FloatArray
-    y_d: FloatArray
-    theta_d: FloatArray
-    e_x: FloatArray
-    e_y: FloatArray
-    wheel_speed: FloatArray
-    torque: FloatArray
-
-    @classmethod
-    def from_recorded(cls, r: RobotRun) -> Robot:
-        """From the bag reader's :class:`~ddmr_formation_ros.bag.reader.RobotRun`."""
-        return cls(r.name, r.t, r.x, r.y, r.yaw, r.xd, r.yd, r.thetad, r.xd - r.x, r.yd - r.y,
-                   _pair(r.wheel_speed, r.t.size), _pair(r.torque, r.t.size))
+Robot = RobotRun
+"""One robot's samples: the bag reader's :class:`~ddmr_formation_ros.bag.reader.RobotRun`
+(``x_d``, ``y_d``, ``theta_d``, ``e_x``, ``e_y`` among its names; docs/api.md)."""
 
 
 @dataclass
@@ -90,29 +59,39 @@ class Run:
     """A recorded run: every robot's arrays, its metrics, its figures.
 
     Attributes:
-        path: the bag it was read from.
-        scenario: the scenario's name (the bag's custom_data, else the bag directory's name).
-        custom_data: the bag's metadata custom_data (:mod:`ddmr_formation_ros.provenance`).
-        robots: name -> :class:`Robot`, leader first (natural order).
+        data: the run as the bag reader returns it (:func:`~ddmr_formation_ros.bag.reader.
+            read_run`), read once; ``path``, ``scenario``, ``custom_data`` and ``robots``
+            are its.
     """
 
-    path: Path
-    scenario: str
-    custom_data: dict[str, str]
-    robots: dict[str, Robot]
-    data: RunData = field(repr=False)
+    data: RunData
     _keep: Any = field(default=None, repr=False)
     """What keeps a temporary bag directory alive (removed when the run is collected)."""
+
+    @property
+    def path(self) -> Path:
+        """The bag it was read from."""
+        return self.data.path
+
+    @property
+    def scenario(self) -> str:
+        """The scenario's name (the bag's custom_data, else the bag directory's name)."""
+        return self.data.scenario
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """The bag's metadata custom_data (:mod:`ddmr_formation_ros.provenance`)."""
+        return self.data.custom_data
+
+    @property
+    def robots(self) -> dict[str, Robot]:
+        """name -> :class:`Robot`, leader first (natural order)."""
+        return self.data.robots
 
     @classmethod
     def from_bag(cls, bag: str | os.PathLike[str], keep: Any = None) -> Run:
         """Read the bag at ``bag`` (directory or .mcap file). Raises BagError."""
-        data = read_run(Path(bag))
-        custom = read_custom_data(data.path)
-        name = custom.get(SCENARIO_KEY) or (Path(bag).name if Path(bag).is_dir()
-                                            else Path(bag).parent.name)
-        robots = {n: Robot.from_recorded(r) for n, r in data.robots.items()}
-        return cls(data.path, name, custom, robots, data, keep)
+        return cls(read_run(Path(bag)), keep)
 
     def metrics(self) -> dict:
         """Tracking and formation metrics: the dict ``ddmr-formation metrics --json`` prints."""
@@ -129,24 +108,24 @@ class Run:
         except ImportError:
             raise ImportError("Run.to_pandas() needs pandas, an optional dependency: "
                               "pip install pandas") from None
-        frames = [
-            pd.DataFrame({
+        frames = []
+        for r in self.robots.values():
+            speed, torque = _pair(r.wheel_speed, r.t.size), _pair(r.torque, r.t.size)
+            frames.append(pd.DataFrame({
                 "robot": r.name, "t": r.t, "x": r.x, "y": r.y, "yaw": r.yaw,
                 "x_d": r.x_d, "y_d": r.y_d, "theta_d": r.theta_d, "e_x": r.e_x, "e_y": r.e_y,
-                "wheel_speed_right": r.wheel_speed[:, 0], "wheel_speed_left": r.wheel_speed[:, 1],
-                "torque_right": r.torque[:, 0], "torque_left": r.torque[:, 1],
-            })
-            for r in self.robots.values()
-        ]
+                "wheel_speed_right": speed[:, 0], "wheel_speed_left": speed[:, 1],
+                "torque_right": torque[:, 0], "torque_left": torque[:, 1],
+            }))
         if not frames:
             return pd.DataFrame(columns=list(PANDAS_COLUMNS))
         return pd.concat(frames, ignore_index=True)
 
     def plot(self, out: str | os.PathLike[str]) -> list[Path]:
         """Write the five figures of ``ddmr-formation plot`` into ``out``; return their paths."""
-        from .plot import plot_bag
+        from .plot import plot_run
 
-        return plot_bag(self.path, out, show_progress=False)
+        return plot_run(self.data, out)
 
 
 def load(bag: str | os.PathLike[str]) -> Run:

@@ -146,6 +146,15 @@ def check_custom_data(data: Mapping[Any, Any], what: str = "custom_data") -> dic
     return out
 
 
+def custom_data_of(info: Mapping[str, Any] | None) -> dict[str, str]:
+    """The ``custom_data`` of a bag's metadata (``rosbag2_bagfile_information``) as strings;
+    {} when there is none."""
+    custom = (info or {}).get("custom_data") if isinstance(info, Mapping) else None
+    if not isinstance(custom, Mapping):
+        return {}
+    return {str(k): str(v) for k, v in custom.items() if v is not None}
+
+
 def read_custom_data(path: str | Path) -> dict[str, str]:
     """The ``custom_data`` of the bag at ``path`` (its directory, or a file in it) as strings;
     {} when there is none or metadata.yaml cannot be read."""
@@ -155,12 +164,28 @@ def read_custom_data(path: str | Path) -> dict[str, str]:
     meta = path / "metadata.yaml" if path.is_dir() else path.parent / "metadata.yaml"
     try:
         doc = yaml.safe_load(meta.read_text(encoding="utf-8"))
-        custom = doc["rosbag2_bagfile_information"].get("custom_data") or {}
+        return custom_data_of(doc["rosbag2_bagfile_information"])
     except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
         return {}
-    if not isinstance(custom, dict):
+
+
+def stored_parameters(custom: Mapping[str, str]) -> dict[str, Any]:
+    """The run's resolved parameters (flat names, e.g. ``robot.wheel_radius``) from the
+    parameter file custom_data stores under ``parameters``; {} when there is none or it does
+    not read as a parameter file."""
+    import yaml
+
+    from .settings import _flatten, parse_yaml
+
+    text = custom.get(PARAMETERS_KEY, "")
+    try:
+        doc = parse_yaml(text) if text.strip() else None
+        out: dict[str, Any] = {}
+        for section in (doc or {}).values():
+            _flatten("", section["ros__parameters"], out, PARAMETERS_KEY)
+    except (yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError):
         return {}
-    return {str(k): str(v) for k, v in custom.items() if v is not None}
+    return out
 
 
 def format_custom_data(custom: Mapping[str, str]) -> str:

@@ -953,7 +953,7 @@ def reproduce(
     """
     from .analysis import metrics_from_run, push_figures
     from .bag.reader import read_run
-    from .plot import FIGURES, plot_bag
+    from .plot import FIGURES, plot_run
 
     if run_launch is None:
         from .launcher.launch import launch as run_launch
@@ -1020,7 +1020,7 @@ def reproduce(
             if plan.name in PUSH_SCENARIOS:
                 push = push_figures(run, plan.settings.push.start)
             figures = staging / "figures" / plan.name
-            for path in plot_bag(bag, figures, show_progress=show):
+            for path in plot_run(run, figures):
                 normalize_png(path)
             missing = [f for f in FIGURES if not (figures / f).is_file()]
             if missing:

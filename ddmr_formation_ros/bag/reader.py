@@ -14,7 +14,8 @@ import math
 import os
 import re
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -293,13 +294,16 @@ FloatArray = NDArray[np.float64]
 class RobotRun:
     """One robot's recorded motion, aligned on the stamps of both ground_truth and reference.
 
-    All arrays have one row per stamp; frame world, SI units.
+    The one object a recorded robot is: the metrics, the figures, the report and the Python
+    API (:class:`ddmr_formation_ros.api.Robot`) all read it. All arrays have one row per stamp;
+    frame world, SI units.
 
     Attributes:
         name: robot name (namespace without the leading slash), e.g. ``robot1``.
         stamp_ns: header stamps (int ns).
         t: the same stamps in s.
-        x, y, yaw: actual pose of the axle midpoint from ground_truth (m, m, rad).
+        elapsed: time since the run's first sample, the same origin for every robot (s).
+        x, y, yaw: actual pose of the axle midpoint from ground truth (m, m, rad).
         xd, yd, thetad: the slot's desired pose from reference (m, m, rad).
         torque: commanded torques [right, left] (N m) from wheel_torque_cmd, shape (N, 2),
             NaN where no command carries the stamp; None when the bag has no such topic.
@@ -313,11 +317,15 @@ class RobotRun:
             wheel_torque_cmd velocity, shape (N, 2), NaN where no command carries the stamp,
             its velocity is empty (older controllers) or its torques do not decode; None when
             the bag has no wheel_torque_cmd.
+        speed: true forward speed v, ground_truth twist linear.x (m/s), shape (N,).
+        slot_velocity: the slot's velocity [vx, vy] in the world frame, reference velocities
+            linear (m/s), shape (N, 2).
     """
 
     name: str
     stamp_ns: NDArray[np.int64]
     t: FloatArray
+    elapsed: FloatArray
     x: FloatArray
     y: FloatArray
     yaw: FloatArray
@@ -329,19 +337,108 @@ class RobotRun:
     yaw_rate: FloatArray
     yaw_rate_d: FloatArray
     speed_ref: FloatArray | None
+    speed: FloatArray
+    slot_velocity: FloatArray
+
+    # The Python API's spelling of the slot's pose (docs/api.md).
+    x_d = property(lambda self: self.xd, doc="The slot's x_d (m), as :attr:`xd`.")
+    y_d = property(lambda self: self.yd, doc="The slot's y_d (m), as :attr:`yd`.")
+    theta_d = property(lambda self: self.thetad, doc="The slot's theta_d (rad), as :attr:`thetad`.")
+
+    @property
+    def e_x(self) -> FloatArray:
+        """Tracking error e_x = x_d - x (m)."""
+        return self.xd - self.x
+
+    @property
+    def e_y(self) -> FloatArray:
+        """Tracking error e_y = y_d - y (m)."""
+        return self.yd - self.y
+
+    @property
+    def e_heading(self) -> FloatArray:
+        """Heading error wrap(theta_d - theta) (rad)."""
+        from ddmr_formation_ros.core.metrics import wrap_angle
+
+        return wrap_angle(self.thetad - self.yaw)
+
+    @property
+    def twist(self) -> FloatArray:
+        """Ground-truth body twist [v (m/s), omega (rad/s)], shape (N, 2)."""
+        return np.column_stack([self.speed, self.yaw_rate])
+
+    @property
+    def slot_speed(self) -> FloatArray:
+        """The slot's speed along its heading v = (vx, vy) . (cos theta_d, sin theta_d) (m/s)
+        and its heading rate omega_d (rad/s), shape (N, 2)."""
+        vx, vy = self.slot_velocity[:, 0], self.slot_velocity[:, 1]
+        return np.column_stack([vx * np.cos(self.thetad) + vy * np.sin(self.thetad),
+                                self.yaw_rate_d])
+
+    @property
+    def has_speed_ref(self) -> bool:
+        """Whether the commands carry the controller's eta_d (at some sample)."""
+        return self.speed_ref is not None and bool(np.isfinite(self.speed_ref).any())
 
 
 @dataclass(frozen=True)
 class RunData:
-    """Every robot found in a bag, in natural name order (robot2 before robot10)."""
+    """A recorded run: every robot found in a bag, in natural name order (robot2 before
+    robot10), and what the bag's metadata says about the run.
+
+    Attributes:
+        path: the bag (directory or ``.mcap`` file).
+        robots: name -> :class:`RobotRun`.
+        custom_data: metadata.yaml ``custom_data`` ({} without;
+            :mod:`ddmr_formation_ros.provenance` lists the package's keys).
+        metadata: metadata.yaml's ``rosbag2_bagfile_information``, or None without.
+    """
 
     path: Path
     robots: dict[str, RobotRun]
+    custom_data: dict[str, str] = field(default_factory=dict)
+    metadata: dict[str, Any] | None = None
 
     @property
     def names(self) -> list[str]:
         """Robot names, in natural order."""
         return list(self.robots)
+
+    @cached_property
+    def parameters(self) -> dict[str, Any]:
+        """The run's resolved parameters (flat names) stored in custom_data; {} without."""
+        from ddmr_formation_ros.provenance import stored_parameters
+
+        return stored_parameters(self.custom_data)
+
+    @property
+    def scenario(self) -> str:
+        """The scenario's name: custom_data's (``scenario.name``), else the bag's directory
+        name (a lone ``.mcap`` file without metadata: its stem)."""
+        for key in ("scenario.name", "scenario", "scenario_name"):
+            if self.custom_data.get(key, "").strip():
+                return self.custom_data[key].strip()
+        path = self.path
+        if path.is_dir():
+            return path.resolve().name
+        if (path.parent / "metadata.yaml").is_file():
+            return path.parent.resolve().name
+        return path.stem
+
+    @property
+    def leader(self) -> str | None:
+        """The leader: the first of the stored ``formation.robots`` that is in the bag, else
+        the first robot (None without robots)."""
+        stored = self.parameters.get("formation.robots")
+        if isinstance(stored, list) and stored and stored[0] in self.robots:
+            return str(stored[0])
+        return next(iter(self.robots), None)
+
+    @property
+    def duration(self) -> float:
+        """Time from the run's first to its last sample of any robot (s); 0 without samples."""
+        ends = [float(r.elapsed[-1]) for r in self.robots.values() if r.elapsed.size]
+        return max(ends, default=0.0)
 
 
 _GROUND_TRUTH = re.compile(r"^/(?P<robot>.+)/ground_truth$")
@@ -352,7 +449,9 @@ def natural_key(name: str) -> list[str | int]:
     return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)]
 
 
-_NAN4 = (math.nan, math.nan, math.nan, math.nan)
+_NAN4 = (math.nan,) * 4
+_NAN5 = (math.nan,) * 5
+_NAN6 = (math.nan,) * 6
 _NAN2 = (math.nan, math.nan)
 
 
@@ -387,8 +486,50 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
     bag_path = Path(path)
     files, info = bag_files(bag_path)
     _check_run_counts(bag_path, files, info)
-    run = _read_run_indexed(bag_path, files)
-    return run if run is not None else _read_run_records(bag_path)
+    run = _read_run_indexed(bag_path, files, info)
+    return run if run is not None else _read_run_records(bag_path, info)
+
+
+def _custom_data(info: dict[str, Any] | None) -> dict[str, str]:
+    """The bag's custom_data from its metadata (the one place read_run reads metadata)."""
+    from ddmr_formation_ros.provenance import custom_data_of
+
+    return custom_data_of(info)
+
+
+_Rows = tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray | None, FloatArray | None]
+"""One robot's aligned rows: stamps (int ns), actual (N, 5: x, y, yaw, omega, v), desired
+(N, 6: x, y, theta, vx, vy, omega, moved to the stamps), command (N, 4: tau_r, tau_l,
+eta_d_r, eta_d_l) or None, wheel speeds (N, 2) or None."""
+
+
+def _run_data(path: Path, rows: dict[str, _Rows], info: dict[str, Any] | None) -> RunData:
+    """The :class:`RunData` of the robots' aligned rows; times count from the first sample."""
+    starts = [int(r[0][0]) for r in rows.values() if r[0].size]
+    t0 = min(starts, default=0)
+    robots = {}
+    for name, (stamps, act, des, cmd, speed) in rows.items():
+        stamps = stamps.astype(np.int64)
+        robots[name] = RobotRun(
+            name=name,
+            stamp_ns=stamps,
+            t=stamps.astype(np.float64) * 1e-9,
+            elapsed=(stamps - t0).astype(np.float64) * 1e-9,
+            x=act[:, 0].copy(),
+            y=act[:, 1].copy(),
+            yaw=act[:, 2].copy(),
+            xd=des[:, 0].copy(),
+            yd=des[:, 1].copy(),
+            thetad=des[:, 2].copy(),
+            torque=None if cmd is None else cmd[:, :2].copy(),
+            wheel_speed=speed,
+            yaw_rate=act[:, 3].copy(),
+            yaw_rate_d=des[:, 5].copy(),
+            speed_ref=None if cmd is None else cmd[:, 2:].copy(),
+            speed=act[:, 4].copy(),
+            slot_velocity=des[:, 3:5].copy(),
+        )
+    return RunData(path=path, robots=robots, custom_data=_custom_data(info), metadata=info)
 
 
 def _check_run_counts(path: Path, files: list[Path], info: dict[str, Any] | None) -> None:
@@ -411,8 +552,10 @@ def _check_run_counts(path: Path, files: list[Path], info: dict[str, Any] | None
                        f"{', '.join(short)}")
 
 
-def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
-    """:func:`read_run` through the MCAP indexes; None when a file's indexes are unusable."""
+def _read_run_indexed(path: Path, files: list[Path], info: dict[str, Any] | None = None
+                      ) -> RunData | None:
+    """:func:`read_run` through the MCAP indexes (``info``: the bag's metadata); None when a
+    file's indexes are unusable."""
     from ddmr_formation_ros.bag import run_decode
     from ddmr_formation_ros.bag.mcap_index import IndexUnusable, read_channels
 
@@ -445,7 +588,7 @@ def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
         ),
         key=natural_key,
     )
-    runs: dict[str, RobotRun] = {}
+    runs: dict[str, _Rows] = {}
     for robot in robots:
         act_stamps, act = merged[f"/{robot}/ground_truth"]
         ref_stamps, ref = merged[f"/{robot}/reference"]
@@ -461,26 +604,11 @@ def _read_run_indexed(path: Path, files: list[Path]) -> RunData | None:
             dt = (stamps - ref_stamps[ref_rows]).astype(np.float64) * 1e-9
         r = ref[ref_rows]
         des = np.column_stack([r[:, 0] + r[:, 3] * dt, r[:, 1] + r[:, 4] * dt,
-                               r[:, 2] + r[:, 5] * dt, r[:, 5]])
+                               r[:, 2] + r[:, 5] * dt, r[:, 3], r[:, 4], r[:, 5]])
         a = act[np.searchsorted(act_stamps, stamps)]
-        command = _at_stamps(merged.get(f"/{robot}/wheel_torque_cmd"), stamps)
-        runs[robot] = RobotRun(
-            name=robot,
-            stamp_ns=stamps.astype(np.int64),
-            t=stamps.astype(np.float64) * 1e-9,
-            x=a[:, 0].copy(),
-            y=a[:, 1].copy(),
-            yaw=a[:, 2].copy(),
-            xd=des[:, 0].copy(),
-            yd=des[:, 1].copy(),
-            thetad=des[:, 2].copy(),
-            torque=None if command is None else command[:, :2].copy(),
-            wheel_speed=_at_stamps(merged.get(f"/{robot}/joint_states"), stamps),
-            yaw_rate=a[:, 3].copy(),
-            yaw_rate_d=des[:, 3].copy(),
-            speed_ref=None if command is None else command[:, 2:].copy(),
-        )
-    return RunData(path=path, robots=runs)
+        runs[robot] = (stamps, a, des, _at_stamps(merged.get(f"/{robot}/wheel_torque_cmd"), stamps),
+                       _at_stamps(merged.get(f"/{robot}/joint_states"), stamps))
+    return _run_data(path, runs, info)
 
 
 def _last_per_stamp(stamps: NDArray[np.int64], values: FloatArray
@@ -504,8 +632,9 @@ def _at_stamps(series: tuple[NDArray[np.int64], FloatArray] | None, stamps: NDAr
     return out
 
 
-def _read_run_records(path: Path) -> RunData:
-    """:func:`read_run` reading every record of the wanted topics (any readable bag)."""
+def _read_run_records(path: Path, info: dict[str, Any] | None = None) -> RunData:
+    """:func:`read_run` reading every record of the wanted topics (any readable bag;
+    ``info``: its metadata)."""
     from ddmr_formation_ros.bag import run_decode
 
     with open_bag(path) as bag:
@@ -551,10 +680,11 @@ def _read_run_records(path: Path) -> RunData:
             except ValueError:  # wire.WireError, or a name that is not UTF-8
                 table = {"actual": actual, "desired": desired, "command": command, "speed": speed}
                 table[kind][robot][stamp] = (
-                    None if kind == "desired" else _NAN2 if kind == "speed" else _NAN4
+                    None if kind == "desired" else _NAN2 if kind == "speed" else
+                    _NAN5 if kind == "actual" else _NAN4
                 )
 
-    runs: dict[str, RobotRun] = {}
+    runs: dict[str, _Rows] = {}
     for robot in robots:
         common = actual[robot].keys() & desired[robot].keys()
         if common and len(common) >= len(actual[robot]) // 2:
@@ -562,37 +692,24 @@ def _read_run_records(path: Path) -> RunData:
             des = [_slot_pose(desired[robot][s], s, s) for s in stamps]
         else:
             stamps, des = _as_of(actual[robot], desired[robot])
-        act = np.array([actual[robot][s] for s in stamps], dtype=float).reshape(-1, 4)
-        des_array = np.array(des, dtype=float).reshape(-1, 4)
-        stamp_array = np.array(stamps, dtype=np.int64)
-        cmd = _aligned(command.get(robot), stamps, 4)
-        runs[robot] = RobotRun(
-            name=robot,
-            stamp_ns=stamp_array,
-            t=stamp_array.astype(np.float64) * 1e-9,
-            x=act[:, 0],
-            y=act[:, 1],
-            yaw=act[:, 2],
-            xd=des_array[:, 0],
-            yd=des_array[:, 1],
-            thetad=des_array[:, 2],
-            torque=None if cmd is None else cmd[:, :2].copy(),
-            wheel_speed=_aligned(speed.get(robot), stamps),
-            yaw_rate=act[:, 3],
-            yaw_rate_d=des_array[:, 3],
-            speed_ref=None if cmd is None else cmd[:, 2:].copy(),
+        runs[robot] = (
+            np.array(stamps, dtype=np.int64),
+            np.array([actual[robot][s] for s in stamps], dtype=float).reshape(-1, 5),
+            np.array(des, dtype=float).reshape(-1, 6),
+            _aligned(command.get(robot), stamps, 4),
+            _aligned(speed.get(robot), stamps),
         )
-    return RunData(path=Path(path), robots=runs)
+    return _run_data(Path(path), runs, info)
 
 
-def _slot_pose(ref: SlotReference | None, ref_stamp: int, at: int
-               ) -> tuple[float, float, float, float]:
-    """The slot's (x, y, theta, omega) at stamp ``at``, moved forward from ``ref_stamp`` to
-    first order."""
+def _slot_pose(ref: SlotReference | None, ref_stamp: int, at: int) -> tuple[float, ...]:
+    """The slot's (x, y, theta, vx, vy, omega) at stamp ``at``, moved forward from
+    ``ref_stamp`` to first order."""
     if ref is None:
-        return _NAN4
+        return _NAN6
     dt = (at - ref_stamp) * 1e-9
-    return (ref.x + ref.vx * dt, ref.y + ref.vy * dt, ref.theta + ref.omega * dt, ref.omega)
+    return (ref.x + ref.vx * dt, ref.y + ref.vy * dt, ref.theta + ref.omega * dt,
+            ref.vx, ref.vy, ref.omega)
 
 
 def _ref_interval(ref_stamps: NDArray[np.int64]) -> int:
@@ -602,7 +719,7 @@ def _ref_interval(ref_stamps: NDArray[np.int64]) -> int:
 
 def _as_of(
     actual: dict[int, tuple[float, ...]], desired: dict[int, SlotReference | None]
-) -> tuple[list[int], list[tuple[float, float, float, float]]]:
+) -> tuple[list[int], list[tuple[float, ...]]]:
     """Pair each ground-truth stamp with the latest reference at or before it."""
     ref_stamps = sorted(desired)
     stamps, des = [], []

@@ -203,10 +203,10 @@ def _nan_unless(good: NDArray[np.bool_], values: FloatArray) -> FloatArray:
 
 
 def actual_row(data: bytes) -> tuple[float, ...]:
-    """x, y (m), yaw (rad), yaw rate omega (rad/s) of a ground_truth; ValueError if it does
-    not decode."""
+    """x, y (m), yaw (rad), yaw rate omega (rad/s), forward speed v (m/s) of a ground_truth;
+    ValueError if it does not decode."""
     pose = wire.decode_odometry(data)[1]
-    return pose.x, pose.y, pose.yaw, pose.omega
+    return pose.x, pose.y, pose.yaw, pose.omega, pose.v
 
 
 def _actual_fast(p: ChannelPayloads, rows: Rows, lay: _Layout) -> FloatArray:
@@ -215,13 +215,14 @@ def _actual_fast(p: ChannelPayloads, rows: Rows, lay: _Layout) -> FloatArray:
     yaw, nonzero = _yaw(pose[:, 3:7])
     checked = np.column_stack([pose[:, [0, 1, 3, 4, 5, 6]], twist[:, [0, 5]]])
     good = np.isfinite(checked).all(axis=1) & nonzero
-    return _nan_unless(good, np.column_stack([pose[:, 0], pose[:, 1], yaw, twist[:, 5]]))
+    return _nan_unless(good, np.column_stack([pose[:, 0], pose[:, 1], yaw, twist[:, 5],
+                                              twist[:, 0]]))
 
 
 def decode_actual(p: ChannelPayloads) -> tuple[NDArray[np.int64], FloatArray]:
     """ground_truth (nav_msgs/Odometry): columns x, y (m), yaw (rad), yaw rate twist
-    angular.z (rad/s); see :func:`actual_row`."""
-    return _decode(p, 4, _odometry_layout, actual_row, _actual_fast)
+    angular.z (rad/s), forward speed twist linear.x (m/s); see :func:`actual_row`."""
+    return _decode(p, 5, _odometry_layout, actual_row, _actual_fast)
 
 
 def _desired_slow(data: bytes) -> tuple[float, ...]:

@@ -34,8 +34,8 @@ MS = 1_000_000
 ODOM = "nav_msgs/msg/Odometry"
 REF = "trajectory_msgs/msg/MultiDOFJointTrajectory"
 JS = "sensor_msgs/msg/JointState"
-FIELDS = ("stamp_ns", "t", "x", "y", "yaw", "xd", "yd", "thetad", "torque", "wheel_speed",
-          "yaw_rate", "yaw_rate_d", "speed_ref")
+FIELDS = ("stamp_ns", "t", "elapsed", "x", "y", "yaw", "xd", "yd", "thetad", "torque",
+          "wheel_speed", "yaw_rate", "yaw_rate_d", "speed_ref", "speed", "slot_velocity")
 
 
 def pose(k: int, sign: float = 1.0) -> Pose2D:
