@@ -664,7 +664,7 @@ def _paths_figure(runs: Sequence[PlotData], legend_width: float = 2.6) -> tuple[
     height = (width - legend_width) * aspect + 0.9
     if height > PATHS_HEIGHT:  # a tall shape: a narrower figure rather than blank sides
         height = PATHS_HEIGHT
-        width = max((height - 0.9) / aspect + legend_width, 6.0)
+        width = max((height - 0.9) / aspect + legend_width, 7.5)
     fig = _new_figure(max(height, 3.6), width)
     ax = fig.add_subplot()
     ax.set_xlim(x0, x1)
