@@ -180,3 +180,14 @@ def test_plot_bad_input(case: str, short_bag: Path, tmp_path: Path) -> None:
         assert out.read_text(encoding="utf-8") == "mine\n"
     else:
         assert not out.exists()
+
+
+def test_outline_follows_the_formations_slot_order() -> None:
+    from ddmr_formation_ros.plot import _slot_chains, snapshot_times
+
+    assert _slot_chains("wedge", 5) == [[3, 1, 0, 2, 4]]  # the V, open
+    assert _slot_chains("triangle", 3) == [[1, 0, 2, 1]]
+    assert _slot_chains("polygon", 4) == [[0, 1, 2, 3, 0]]
+    assert _slot_chains("line", 3) == [[0, 1, 2]]
+    assert _slot_chains("custom", 3) is None
+    assert list(snapshot_times(20.0)) == [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5]
