@@ -23,6 +23,7 @@ setup(
         "numpy",
         "scipy",
         "matplotlib",
+        "pillow",
         "pyyaml",
         "rosbags",
         "mcap",

@@ -129,6 +129,12 @@ MEAN_WINDOW = 1.0
 the run."""
 TRANSIENT_FACTOR = 3.0
 """The run has settled once the largest |e| stays below this many times its late level."""
+ZOOM_FLOOR = 1e-6
+"""The right column of wheel_speeds and torques spans at least ± this (rad/s, N m) about its
+data: an undisturbed run's differences of 1e-10 are numerical noise, drawn flat."""
+COMPACT_ROWS = 4
+"""Beyond this many robots the per-robot rows carry only the robot's name (units in the
+column titles), so the labels do not overlap."""
 MAX_EDGE_LEGEND = 6
 """Up to this many edges formation names each edge in its legend; beyond, it draws the
 largest error over the edges in black and names no edge."""
@@ -552,8 +558,9 @@ class _Zoom:
                 continue
             lo, hi = float(values.min()), float(values.max())
             span = hi - lo
-            if span <= 0:
-                span = max(abs(hi), 1e-15)
+            if span < 2 * ZOOM_FLOOR:  # numerical noise: not zoomed into
+                mid = 0.5 * (lo + hi)
+                lo, hi, span = mid - ZOOM_FLOOR, mid + ZOOM_FLOOR, 2 * ZOOM_FLOOR
             lo, hi = lo - 0.08 * span, hi + 0.08 * span
             ax.set_ylim(lo, hi)
             earlier = np.concatenate(self.earlier[key])
@@ -1016,7 +1023,9 @@ def figure_wheel_speeds(data: PlotData, split: Split) -> Figure:
         return fig
     with_eta = [r.has_speed_ref for r in data.robots]
     reference = "η_d" if all(with_eta) else "slot ideal" if not any(with_eta) else "reference"
-    axes = _columns(fig, n, f"measured (solid) and {reference} (dashed)")
+    compact = n > COMPACT_ROWS
+    unit = " (rad/s)" if compact else ""
+    axes = _columns(fig, n, f"measured (solid) and {reference} (dashed){unit}")
     zoom = _Zoom(split, data.duration)
     wheel_colors = ("tab:blue", "tab:orange")
     ref_colors = ("navy", "saddlebrown")
@@ -1031,14 +1040,15 @@ def figure_wheel_speeds(data: PlotData, split: Split) -> Figure:
                           color=wheel_colors[j], label=f"{wheel} measured − {name}")
             ax.plot(r.elapsed, ref[:, j], "--", color=ref_colors[j], lw=1.0,
                     label=f"{wheel} {name}")
-        ax.set_ylabel(f"{data.labels[r.name]}\nwheel speed (rad/s)")
-        dax.set_ylabel(f"measured − {name} (rad/s)")
+        ax.set_ylabel(data.labels[r.name] if compact else
+                      f"{data.labels[r.name]}\nwheel speed (rad/s)")
+        dax.set_ylabel("" if compact else f"measured − {name} (rad/s)")
         if r.wheel_speed is None:
             dax.text(0.5, 0.5, "not recorded", ha="center", transform=dax.transAxes)
         _sci(dax)
         dax.axhline(0.0, color="0.5", lw=0.6)
-    zoom.finish(_right_title(axes),
-                f"measured − {reference}, {split.transient:.2f} – {data.duration:.1f} s")
+    zoom.finish(_right_title(axes), f"measured − {reference}{unit}, {split.transient:.2f} – "
+                                    f"{data.duration:.1f} s")
     _robot_legend(fig, axes[0, 0])
     eta_d = "the controller's wheel-speed reference η_d (wheel_torque_cmd velocity)"
     slot = "the slot's ideal wheel speeds η_slot = [(v + b ω)/r, (v − b ω)/r]"
@@ -1068,7 +1078,8 @@ def figure_torques(data: PlotData, split: Split) -> Figure:
     zoom = _Zoom(split, data.duration)
     wheel_colors = ("tab:blue", "tab:orange")
     for i, r in enumerate(data.robots):
-        axes[i, 0].set_ylabel(f"{data.labels[r.name]}\ntorque (N m)")
+        axes[i, 0].set_ylabel(data.labels[r.name] if n > COMPACT_ROWS else
+                              f"{data.labels[r.name]}\ntorque (N m)")
         if r.torque is None:
             axes[i, 0].text(0.5, 0.5, "not recorded", ha="center", transform=axes[i, 0].transAxes)
             continue
@@ -1077,7 +1088,7 @@ def figure_torques(data: PlotData, split: Split) -> Figure:
                       label=f"τ_{wheel[0]} ({wheel} wheel)")
     zoom.finish(_right_title(axes), _rest_title(data, split))
     _robot_legend(fig, axes[0, 0])
-    fig.suptitle(_title(data, "commanded wheel torques (wheel_torque_cmd)"))
+    fig.suptitle(_title(data, "commanded wheel torques (wheel_torque_cmd, N m)"))
     return fig
 
 
