@@ -765,21 +765,29 @@ def figure_paths(data: PlotData, compare: PlotData | None = None) -> Figure:
     return fig
 
 
-def _panel_grid(fig: Figure, n: int) -> NDArray[np.object_]:
-    """n axes in a grid (one column up to three, then two or three), x and y shared; returns
-    them flat in robot order (unused cells removed)."""
-    ncols = 1 if n <= 3 else 2 if n <= 6 else 3
+def _grid_columns(n: int) -> int:
+    """Columns of the small-multiples grid of n robots: one up to three, then two, then three."""
+    return 1 if n <= 3 else 2 if n <= 6 else 3
+
+
+def _panel_figure(n: int, ylabel: str) -> tuple[Figure, NDArray[np.object_]]:
+    """A figure of n panels in a grid, x and y shared, ``ylabel`` on the first column; returns
+    the figure and the axes flat in robot order (unused cells removed)."""
+    ncols = _grid_columns(n)
     nrows = math.ceil(n / ncols)
+    fig = _new_figure(min(2.2 * nrows, ROWS_HEIGHT) + 1.4)
     axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False)
     flat = axes.flatten()
     for ax in flat[n:]:
         ax.remove()
     for i, ax in enumerate(flat[:n]):
         ax.grid(True, which="major", alpha=0.3)
+        if i % ncols == 0:
+            ax.set_ylabel(ylabel)
         if i >= n - ncols:
             ax.set_xlabel("time (s)")
             ax.xaxis.set_tick_params(labelbottom=True)
-    return flat[:n]
+    return fig, flat[:n]
 
 
 def _log_floor(values: Sequence[FloatArray]) -> tuple[float, float]:
@@ -800,11 +808,7 @@ def _floored(v: FloatArray, floor: float) -> FloatArray:
 def figure_tracking_errors(data: PlotData, compare: PlotData | None = None) -> Figure:
     """tracking_errors: per robot |e| (m) and |heading error| (rad), whole run, log axis;
     ``compare``'s dashed."""
-    n = len(data.robots)
-    rows = 1 if n <= 3 else 2 if n <= 6 else 3
-    fig = _new_figure(min(2.2 * math.ceil(n / rows), ROWS_HEIGHT) + 1.4 if n > 3 else
-                      2.1 * n + 1.4)
-    axes = _panel_grid(fig, n)
+    fig, axes = _panel_figure(len(data.robots), "|error| (m, rad)")
     runs = [(data, "-", 1.0)] + ([(compare, "--", 0.8)] if compare is not None else [])
     series: list[tuple[Axes, FloatArray, FloatArray, str, float, str, str]] = []
     for d, style, alpha in runs:
@@ -827,9 +831,6 @@ def figure_tracking_errors(data: PlotData, compare: PlotData | None = None) -> F
         ax.set_yscale("log")
         ax.set_ylim(floor, top)
         ax.set_title(data.labels[r.name], fontsize=10, loc="left")
-    for i, ax in enumerate(axes):
-        if i % (1 if n <= 3 else 2 if n <= 6 else 3) == 0:
-            ax.set_ylabel("|error| (m, rad)")
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color="tab:blue", label="position |e| = |(x_d − x, y_d − y)| (m)"),
@@ -885,10 +886,11 @@ def figure_formation(data: PlotData, compare: PlotData | None = None) -> Figure:
     t, actual, desired = edge_series(data)
     errors = [a - b for a, b in zip(actual, desired, strict=True)]
     worst = np.nanmax(np.abs(np.array(errors)), axis=0)
-    extra: list[tuple[FloatArray, FloatArray]] = []
+    extra: list[tuple[FloatArray, FloatArray, str]] = []
     if compare is not None and [r.name for r in compare.robots] == [r.name for r in data.robots]:
         tc, ac, dc = edge_series(compare)
-        extra.append((tc, np.nanmax(np.abs(np.array(ac) - np.array(dc)), axis=0)))
+        extra.append((tc, np.nanmax(np.abs(np.array(ac) - np.array(dc)), axis=0),
+                      f"B: {_run_name(compare)}, largest"))
     floor, peak = _log_floor([np.abs(e) for e in errors] + [e[1] for e in extra])
     for (i, j), c, a, d, e in zip(edges, colors, actual, desired, errors, strict=True):
         name = f"{data.labels[data.robots[i].name]}–{data.labels[data.robots[j].name]}"
@@ -901,9 +903,8 @@ def figure_formation(data: PlotData, compare: PlotData | None = None) -> Figure:
                     label=f"largest over the {len(edges)} edges")
         top.plot([], [], "-", color=colors[len(colors) // 2], lw=0.9,
                  label=f"{len(edges)} neighbour edges (colour: edge)")
-    for tc, wc in extra:
-        bottom.plot(tc, _floored(wc, floor), "--", color="0.2", lw=1.1,
-                    label=f"B: {_run_name(compare)}, largest")  # type: ignore[arg-type]
+    for tc, wc, label in extra:
+        bottom.plot(tc, _floored(wc, floor), "--", color="0.2", lw=1.1, label=label)
     top.plot([], [], "--", color="black", lw=0.8, label="desired (slots)")
     desired_values = np.concatenate(desired)
     desired_values = desired_values[np.isfinite(desired_values)]
