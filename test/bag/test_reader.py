@@ -228,3 +228,18 @@ def test_read_run_refuses_a_bag_holding_fewer_messages_than_its_metadata(tmp_pat
     expected = rf"fewer messages .*/robot1/ground_truth \({n} of {n + 3}\)"
     with pytest.raises(BagError, match=expected):
         read_run(tmp_path / "run")
+
+
+def test_read_run_keeps_slot_velocity_twist_and_custom_data(tmp_path: Path) -> None:
+    from ddmr_formation_ros.settings import load_settings
+    from ddmr_formation_ros.simulate import simulate
+
+    settings, _ = load_settings("five_wedge", None, {"scenario.duration": 0.2})
+    run = read_run(simulate(settings, tmp_path / "bag", show_progress=False))
+    assert run.scenario == "five_wedge" and run.leader == "robot1"
+    assert run.parameters["formation.shape"] == "wedge"
+    assert run.parameters["robot.wheel_radius"] == settings.values["robot.wheel_radius"]
+    r = run.robots["robot2"]
+    assert r.elapsed[0] == 0.0 and r.slot_velocity.shape == r.twist.shape == (r.t.size, 2)
+    np.testing.assert_array_equal(r.twist[:, 1], r.yaw_rate)
+    assert np.isfinite(r.slot_speed).all() and np.isfinite(r.speed).all()

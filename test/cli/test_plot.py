@@ -96,6 +96,17 @@ def test_plot_of_a_single_mcap_file_into_a_new_nested_directory(
     assert_figures(out, proc.stdout)
 
 
+def test_outline_follows_the_formations_slot_order() -> None:
+    from ddmr_formation_ros.plot import _slot_chains, snapshot_times
+
+    assert _slot_chains("wedge", 5) == [[3, 1, 0, 2, 4]]  # the V, open
+    assert _slot_chains("triangle", 3) == [[1, 0, 2, 1]]
+    assert _slot_chains("polygon", 4) == [[0, 1, 2, 3, 0]]
+    assert _slot_chains("line", 3) == [[0, 1, 2]]
+    assert _slot_chains("custom", 3) is None
+    assert list(snapshot_times(20.0)) == [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5]
+
+
 def _write_realtime_like_bag(path: Path, robots: int = 4, steps: int = 300) -> None:
     """A bag as a real-time run would record it: four robots on a 2 m circle, each robot's
     stamps offset from the others', references 3 ms after the ground truth they follow."""
@@ -182,12 +193,60 @@ def test_plot_bad_input(case: str, short_bag: Path, tmp_path: Path) -> None:
         assert not out.exists()
 
 
-def test_outline_follows_the_formations_slot_order() -> None:
-    from ddmr_formation_ros.plot import _slot_chains, snapshot_times
+@pytest.mark.parametrize("fmt, magic", [("png", PNG_SIGNATURE), ("pdf", b"%PDF"),
+                                        ("svg", b"<?xml")])
+def test_plot_formats(fmt: str, magic: bytes, short_bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / fmt
+    proc = run_cli("plot", str(short_bag), "-o", str(out), "--format", fmt, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    names = [f"{n.removesuffix('.png')}.{fmt}" for n in FIGURES]
+    assert proc.stdout.split() == [str(out / n) for n in names]
+    for name in names:
+        assert (out / name).read_bytes().startswith(magic), name
 
-    assert _slot_chains("wedge", 5) == [[3, 1, 0, 2, 4]]  # the V, open
-    assert _slot_chains("triangle", 3) == [[1, 0, 2, 1]]
-    assert _slot_chains("polygon", 4) == [[0, 1, 2, 3, 0]]
-    assert _slot_chains("line", 3) == [[0, 1, 2]]
-    assert _slot_chains("custom", 3) is None
-    assert list(snapshot_times(20.0)) == [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5]
+
+def test_plot_dpi_scales_the_png(short_bag: Path, tmp_path: Path) -> None:
+    proc = run_cli("plot", str(short_bag), "-o", str(tmp_path / "a"), "--dpi", "60", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    small = png_size(tmp_path / "a" / "torques.png")
+    proc = run_cli("plot", str(short_bag), "-o", str(tmp_path / "b"), "--quiet")
+    big = png_size(tmp_path / "b" / "torques.png")
+    assert small[0] * 2 == big[0] and small[1] * 2 == big[1], (small, big)
+
+
+def test_plot_overlays_a_second_run(short_bag: Path, tmp_path: Path) -> None:
+    other = tmp_path / "stiffer"
+    proc = run_cli("simulate", "--scenario", "circle_disturbed", "--duration", "2.0",
+                   "-p", "controller.kp:=4000.0", "--out", str(other), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("plot", str(short_bag), str(other), "-o", str(tmp_path / "ab"), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert_figures(tmp_path / "ab", proc.stdout)
+
+
+def test_plot_animate_writes_a_gif_with_the_frames(short_bag: Path, tmp_path: Path) -> None:
+    from PIL import Image
+
+    out = tmp_path / "anim"
+    proc = run_cli("plot", str(short_bag), "-o", str(out), "--animate", "--frames", "12",
+                   "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    gif = out / "formation.gif"
+    assert proc.stdout.split()[-1] == str(gif)
+    with Image.open(gif) as image:
+        assert image.format == "GIF" and image.n_frames == 12
+
+
+def test_plot_bad_format_gives_plots_usage(short_bag: Path, tmp_path: Path) -> None:
+    proc = run_cli("plot", str(short_bag), "-o", str(tmp_path / "x"), "--format", "jpg")
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("usage: ddmr-formation plot "), proc.stderr
+    assert "--format" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_cli_formats_are_the_plot_modules() -> None:
+    from ddmr_formation_ros.cli.plot import FORMATS as CLI_FORMATS
+    from ddmr_formation_ros.plot import FORMATS as PLOT_FORMATS
+
+    assert CLI_FORMATS == PLOT_FORMATS
