@@ -51,13 +51,10 @@ from __future__ import annotations
 import itertools
 import math
 import os
-import sys
-import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +65,7 @@ if TYPE_CHECKING:
 
 from .bag.errors import BagError
 from .bag.reader import RobotRun, RunData, read_run
+from .progress import StageProgress
 
 __all__ = [
     "FIGURES",
@@ -934,7 +932,7 @@ ANIMATION_FORMATS: tuple[str, ...] = (".gif", ".mp4")
 
 
 def animate_run(data: PlotData, path: str | os.PathLike[str], frames: int = 100,
-                fps: float = 20.0, dpi: int = 80, progress: _Progress | None = None) -> Path:
+                fps: float = 20.0, dpi: int = 80, progress: StageProgress | None = None) -> Path:
     """Write the formation moving: ``frames`` evenly spaced instants of the run, each with
     the paths so far, the actual and desired outline and the leader, as a GIF (pillow) or an
     MP4 (ffmpeg) by ``path``'s suffix; return the path.
@@ -1097,54 +1095,6 @@ def figure_torques(data: PlotData, split: Split) -> Figure:
 # ---------------------------------------------------------------------------------- output
 
 
-class _Progress:
-    """One status line on stderr, shown only once the job has taken longer than ``delay``."""
-
-    def __init__(self, enabled: bool, stream: TextIO | None = None, delay: float = 1.0) -> None:
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.tty = self.stream.isatty()
-        self.delay = delay
-        self.start = time.perf_counter()
-        self.current = ""
-        self.shown = False
-        self.lock = threading.Lock()
-        self.timer = threading.Timer(delay, self._late) if enabled else None
-        if self.timer is not None:
-            self.timer.daemon = True
-            self.timer.start()
-
-    def _emit(self, text: str) -> None:
-        if self.tty:
-            self.stream.write("\r" + text.ljust(72))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
-        self.shown = True
-
-    def _late(self) -> None:
-        with self.lock:
-            if self.current and not self.shown:
-                self._emit(self.current)
-
-    def stage(self, text: str) -> None:
-        """Report the step under way."""
-        with self.lock:
-            self.current = f"plot: {text}"
-            if self.enabled and (self.shown or time.perf_counter() - self.start > self.delay):
-                self._emit(self.current)
-
-    def done(self) -> None:
-        """Stop the timer; end the line on a terminal."""
-        with self.lock:
-            if self.timer is not None:
-                self.timer.cancel()
-            if self.shown and self.tty:
-                self.stream.write("\n")
-                self.stream.flush()
-            self.enabled = False
-
-
 def _prepare_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise PlotError(f"{out}: exists and is not a directory")
@@ -1178,7 +1128,7 @@ def _check_output(fmt: str, dpi: int) -> None:
 
 
 def write_figures(
-    data: PlotData, out: str | os.PathLike[str], progress: _Progress | None = None,
+    data: PlotData, out: str | os.PathLike[str], progress: StageProgress | None = None,
     fmt: str = "png", dpi: int = DPI, compare: PlotData | None = None,
 ) -> list[Path]:
     """Write the five figures of ``data`` into directory ``out`` as ``fmt`` (png, pdf, svg)
@@ -1216,7 +1166,7 @@ def plot_run(
     compare: RunData | None = None,
     wheel_radius: float | None = None,
     half_axle: float | None = None,
-    progress: _Progress | None = None,
+    progress: StageProgress | None = None,
 ) -> list[Path]:
     """Write the five figures of a run (read once with :func:`~ddmr_formation_ros.bag.reader.
     read_run`) into ``out``; return the written paths.
@@ -1257,7 +1207,7 @@ def plot_bag(
     _check_output(fmt, dpi)
     if out_dir.exists() and not out_dir.is_dir():  # refuse before the (slow) read
         raise PlotError(f"{out_dir}: exists and is not a directory")
-    progress = _Progress(show_progress)
+    progress = StageProgress("plot", show_progress)
     try:
         progress.stage(f"reading {bag}")
         run = read_run(Path(bag))

@@ -13,6 +13,7 @@ import heapq
 import math
 import os
 import re
+import struct
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -665,7 +666,7 @@ def _read_run_records(path: Path, info: dict[str, Any] | None = None) -> RunData
             robot, kind = handlers[topic]
             try:
                 stamp = wire.read_stamp(raw)
-            except Exception:
+            except struct.error:  # too short to hold a stamp: not a sample
                 continue
             try:
                 if kind == "actual":

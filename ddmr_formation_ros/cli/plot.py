@@ -14,7 +14,9 @@ import argparse
 import sys
 from pathlib import Path
 
-EXIT_USAGE = 2
+from ..exit_codes import EXIT_BAD_INPUT
+from .common import add_command
+
 FORMATS = ("png", "pdf", "svg")  # ddmr_formation_ros.plot.FORMATS (not imported: fast start)
 ANIMATION_NAME = "formation.gif"
 
@@ -43,7 +45,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
                          animate=animate, frames=args.frames, fps=args.fps)
     except PlotError as exc:
         print(f"ddmr-formation plot: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_BAD_INPUT
     for path in paths:
         print(path)
     return 0
@@ -51,13 +53,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``plot`` subcommand to ``ddmr-formation``."""
-    p = subparsers.add_parser(
-        "plot",
+    p = add_command(
+        subparsers, "plot", func=cmd_plot,
         help="figures of a bag (PNG, PDF, SVG): paths, tracking errors, wheel speeds, torques, "
         "formation; a second bag overlaid; --animate: the formation moving (GIF)",
         description="Write paths, tracking_errors, wheel_speeds, torques and formation of a "
         "recorded run into DIR (only these five files are replaced). With BAG_B, its paths, "
         "tracking errors and formation errors are drawn dashed over BAG's.",
+        examples=("runs/circle -o figures/circle", "runs/circle runs/circle-kp400 -o figures/ab",
+                  "runs/circle -o figures/circle --format pdf --animate"),
     )
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("compare", nargs="?", metavar="BAG_B",
@@ -81,4 +85,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--half-axle", type=float, metavar="B",
                    help="half axle length b (m), likewise")
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    p.set_defaults(func=cmd_plot)

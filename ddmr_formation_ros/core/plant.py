@@ -39,9 +39,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError, check_number
+from ..params import check, default
 from .robot import RobotParams, body_velocity
 from .types import Pose2D, WheelState
+
+RK4_STABLE = 2.5
+"""A substep h stays below RK4_STABLE / rate of the fastest viscous decay: classical RK4 is
+stable on the negative real axis down to h rate = 2.785, so this keeps a margin."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,12 +74,12 @@ class Friction:
         viscous: c_v (N m s/rad), >= 0.
     """
 
-    coulomb: float = 0.0
-    viscous: float = 0.0
+    coulomb: float = default("disturbance.coulomb_friction")
+    viscous: float = default("disturbance.viscous_friction")
 
     def __post_init__(self) -> None:
         for name in ("coulomb", "viscous"):
-            _check_nonnegative(f"disturbance.{name}_friction", getattr(self, name))
+            check(f"disturbance.{name}_friction", getattr(self, name))
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,26 +89,21 @@ class Push:
     Active for start <= t < start + duration. ``duration = 0`` disables it.
     """
 
-    start: float = 0.0
-    duration: float = 0.0
-    torque_r: float = 0.0
-    torque_l: float = 0.0
+    start: float = default("push.start")
+    duration: float = default("push.duration")
+    torque_r: float = default("push.torque")[0]
+    torque_l: float = default("push.torque")[1]
 
     def __post_init__(self) -> None:
-        _check_nonnegative("push.start", self.start)
-        _check_nonnegative("push.duration", self.duration)
-        check_number("push.torque", self.torque_r)
-        check_number("push.torque", self.torque_l)
+        check("push.start", self.start)
+        check("push.duration", self.duration)
+        check("push.torque", [self.torque_r, self.torque_l])
 
     def torque(self, t: float) -> tuple[float, float]:
         """Push torque (N m) at time t (s)."""
         if self.duration > 0.0 and self.start <= t < self.start + self.duration:
             return self.torque_r, self.torque_l
         return 0.0, 0.0
-
-
-def _check_nonnegative(name: str, value: float) -> None:
-    check_number(name, value, 0.0)
 
 
 _FREE, _STUCK = 0, 1
@@ -125,7 +124,8 @@ class Plant:
         friction: wheel friction (default none).
         max_torque: wheel torque limit (N m); 0 means no limit.
         substep: RK4 substep (s), > 0; a control period is split into ceil(dt/substep) equal
-            substeps.
+            substeps, or more when viscous friction is stiff for RK4 (light wheels, strong
+            friction: see :data:`RK4_STABLE`); never for the paper's robot (its bound is 42 ms).
         push: an optional external torque window.
     """
 
@@ -134,14 +134,12 @@ class Plant:
         params: RobotParams,
         state: PlantState | None = None,
         friction: Friction | None = None,
-        max_torque: float = 0.0,
-        substep: float = 1e-3,
+        max_torque: float = default("robot.max_wheel_torque"),
+        substep: float = default("scenario.integration_step"),
         push: Push | None = None,
     ) -> None:
-        _check_nonnegative("robot.max_wheel_torque", max_torque)
-        _check_nonnegative("scenario.integration_step", substep)
-        if substep <= 0:
-            raise ParameterError("scenario.integration_step", f"must be > 0, got {substep!r}")
+        check("robot.max_wheel_torque", max_torque)
+        check("scenario.integration_step", substep)
         self.params = params
         self.friction = friction or Friction()
         self.max_torque = float(max_torque)
@@ -153,6 +151,10 @@ class Plant:
         det = m11 * m11 - m12 * m12
         self._m11, self._m12 = m11, m12
         self._i11, self._i12 = m11 / det, -m12 / det
+        # Viscous friction decays the wheel speeds at rates up to c_v / (Mbar_11 - |Mbar_12|)
+        # (1/s, the largest eigenvalue of Mbar^-1 c_v): RK4 diverges past RK4_STABLE of it.
+        cv = self.friction.viscous
+        self._h_max = RK4_STABLE * (m11 - abs(m12)) / cv if cv > 0.0 else math.inf
         self._vc = params.coriolis_coefficient
         self._r = params.wheel_radius
         self._b = params.half_axle
@@ -193,7 +195,7 @@ class Plant:
             raise ValueError(f"wheel torque command must be finite, got ({tau_r}, {tau_l})")
         tau_r, tau_l = self.saturate(float(tau_r), float(tau_l))
         self._applied = (tau_r, tau_l)
-        n = max(1, math.ceil(dt / self.substep - 1e-9))
+        n = max(1, math.ceil(dt / min(self.substep, self._h_max) - 1e-9))
         h = dt / n
         push = self.push
         pushing = push.duration > 0.0  # else push.torque is (0.0, 0.0) throughout

@@ -49,7 +49,6 @@ from ..bag.errors import BagError
 from ..bag.player import (
     CLOCK_TOPIC,
     CLOCK_TYPE,
-    PARAMETER_DESCRIPTIONS,
     Keyboard,
     PlaybackClock,
     PlayedTopic,
@@ -59,10 +58,11 @@ from ..bag.player import (
     options_from_parameters,
 )
 from ..bag.reader import open_bag
+from ..core.errors import ParameterError
+from ..exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
+from ..params import PLAYER_PARAMETERS
 from ..ros_env import apply_ros_defaults
 from .base import StopRequest
-
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 
 _SPIN_EVERY = 0.02
 """Serve services at least this often (s), even while catching up on due messages."""
@@ -105,7 +105,8 @@ class BagPlayerNode(Node):
             overrides: parameter values that take precedence over ``--ros-args`` (the CLI's).
 
         Raises:
-            BagError: a bad parameter, not a bag, or a selection that cannot be played.
+            ParameterError: a bad parameter.
+            BagError: not a bag, or a selection that cannot be played.
         """
         super().__init__(
             "bag_player_node",
@@ -113,11 +114,11 @@ class BagPlayerNode(Node):
         )
         defaults = PlayOptions().parameters()
         values = {
-            name: self.declare_parameter(
-                name, defaults[name],
-                ParameterDescriptor(description=description, dynamic_typing=True),
+            spec.name: self.declare_parameter(
+                spec.name, defaults[spec.name],
+                ParameterDescriptor(description=spec.description, dynamic_typing=True),
             ).value
-            for name, description in PARAMETER_DESCRIPTIONS.items()
+            for spec in PLAYER_PARAMETERS
         }
         self.options = options_from_parameters(values)
         self.bag = open_bag(self.options.bag)
@@ -328,7 +329,7 @@ def run_player(options: PlayOptions | None = None, args: list[str] | None = None
             executor.shutdown()
         if node is not None:
             node.destroy_node()
-        with suppress(Exception):
+        with suppress(Exception):  # rclpy raises its RCLError if already shut down
             rclpy.shutdown()
         stop.restore()
 
@@ -337,7 +338,7 @@ def main(args: list[str] | None = None) -> None:
     """Entry point of ``bag_player_node``."""
     try:
         code = run_player(None, args)
-    except BagError as exc:
+    except (BagError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_BAD_INPUT
     sys.exit(code)
