@@ -29,11 +29,11 @@ def test_help_has_a_description_and_an_example(name: str) -> None:
 
 
 def test_an_unknown_option_prints_the_subcommands_usage() -> None:
-    proc = run_cli("plot", "bag", "-o", "out", "--format", "pdf", timeout=60)
+    proc = run_cli("plot", "bag", "-o", "out", "--colour", "red", timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.startswith("usage: ddmr-formation plot ")
     assert proc.stderr.rstrip().endswith(
-        "ddmr-formation plot: error: unrecognized arguments: --format pdf")
+        "ddmr-formation plot: error: unrecognized arguments: --colour red")
 
 
 def test_a_misspelt_subcommand_gets_the_closest_one() -> None:
