@@ -79,23 +79,24 @@ def _finite(*arrays: FloatArray) -> NDArray[np.bool_]:
 
 # ------------------------------------------------------------------------------ per topic
 def actual_row(data: bytes) -> tuple[float, ...]:
-    """x, y (m), yaw (rad), yaw rate omega (rad/s) of a ground_truth; ValueError if it does
-    not decode."""
+    """x, y (m), yaw (rad), yaw rate omega (rad/s), forward speed v (m/s) of a ground_truth;
+    ValueError if it does not decode."""
     pose = schema.decode_odometry(data)[1]
-    return pose.x, pose.y, pose.yaw, pose.omega
+    return pose.x, pose.y, pose.yaw, pose.omega, pose.v
 
 
 def _actual(shape: tuple, d: dict[str, FloatArray], yaws: dict[str, FloatArray]
             ) -> tuple[FloatArray, NDArray[np.bool_]]:
     pose, twist = d["pose.pose"], d["twist.twist"]
-    out = np.column_stack([pose[:, 0], pose[:, 1], yaws["pose.orientation"], twist[:, 5]])
+    out = np.column_stack([pose[:, 0], pose[:, 1], yaws["pose.orientation"], twist[:, 5],
+                           twist[:, 0]])
     return out, np.ones(len(out), dtype=bool)
 
 
 def decode_actual(p: ChannelPayloads) -> tuple[NDArray[np.int64], FloatArray]:
     """ground_truth (nav_msgs/Odometry): columns x, y (m), yaw (rad), yaw rate twist
-    angular.z (rad/s); see :func:`actual_row`."""
-    return _decode(p, schema.ODOMETRY, schema.ODOMETRY.what, 4, actual_row, _actual)
+    angular.z (rad/s), forward speed twist linear.x (m/s); see :func:`actual_row`."""
+    return _decode(p, schema.ODOMETRY, schema.ODOMETRY.what, 5, actual_row, _actual)
 
 
 def _desired_row(data: bytes) -> tuple[float, ...]:

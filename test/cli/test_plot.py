@@ -96,6 +96,17 @@ def test_plot_of_a_single_mcap_file_into_a_new_nested_directory(
     assert_figures(out, proc.stdout)
 
 
+def test_outline_follows_the_formations_slot_order() -> None:
+    from ddmr_formation_ros.plot import _slot_chains, snapshot_times
+
+    assert _slot_chains("wedge", 5) == [[3, 1, 0, 2, 4]]  # the V, open
+    assert _slot_chains("triangle", 3) == [[1, 0, 2, 1]]
+    assert _slot_chains("polygon", 4) == [[0, 1, 2, 3, 0]]
+    assert _slot_chains("line", 3) == [[0, 1, 2]]
+    assert _slot_chains("custom", 3) is None
+    assert list(snapshot_times(20.0)) == [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5]
+
+
 def _write_realtime_like_bag(path: Path, robots: int = 4, steps: int = 300) -> None:
     """A bag as a real-time run would record it: four robots on a 2 m circle, each robot's
     stamps offset from the others', references 3 ms after the ground truth they follow."""
