@@ -123,7 +123,7 @@ class Run:
 
     def plot(self, out: str | os.PathLike[str]) -> list[Path]:
         """Write the five figures of ``ddmr-formation plot`` into ``out``; return their paths."""
-        from .plot import plot_run
+        from .jobs.plot import plot_run
 
         return plot_run(self.data, out)
 
@@ -168,8 +168,8 @@ def simulate(
         ParameterError: an unknown scenario or parameter, or a bad value (one line).
         BagError: ``bag`` cannot be written.
     """
+    from .jobs.simulate import simulate as write_bag
     from .settings import load_settings
-    from .simulate import simulate as write_bag
 
     values = dict(overrides or {})
     if duration is not None:

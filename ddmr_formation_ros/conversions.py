@@ -22,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ddmr_formation_ros import messages as wire
+from ddmr_formation_ros import messages
 from ddmr_formation_ros.core.types import Pose2D, SlotReference, WheelState
 from ddmr_formation_ros.messages import FORMATION_FRAME, base_link
 
@@ -53,7 +53,7 @@ def serialize(msg: Any) -> bytes:
     bytes and may append stray bytes (after a JointState with empty sequences), so two equal
     messages may serialize differently. Here the bytes are rewritten by rosbags' serializer
     (padding zero) and padded to a multiple of 4 with zeros, as the DDS payload is. Used off
-    the hot path (markers); the per-step messages come from :mod:`ddmr_formation_ros.wire`.
+    the hot path (markers); the per-step messages come from :mod:`ddmr_formation_ros.messages`.
     """
     name = _type_name(type(msg))
     store = _rosbags_typestore()
@@ -111,7 +111,7 @@ def odometry(stamp_ns: int, robot: str, pose: Pose2D) -> Odometry:
     Covariances zero, as the ground truth has them (the odom's: ``protocol.odom_covariance``).
     (The field mapping lives in :mod:`ddmr_formation_ros.messages.schema`.)
     """
-    return deserialize_message(wire.encode_odometry(stamp_ns, base_link(robot), pose), Odometry)
+    return deserialize_message(messages.encode_odometry(stamp_ns, base_link(robot), pose), Odometry)
 
 
 # ---------------------------------------------------------------------------------- wheels
@@ -123,7 +123,7 @@ def joint_state(stamp_ns: int, wheels: WheelState) -> JointState:
     position = wheel angles (rad), velocity = wheel speeds (rad/s), effort = applied torques
     (N m). The header frame is empty, as for any JointState.
     """
-    return deserialize_message(wire.encode_joint_state(stamp_ns, wheels), JointState)
+    return deserialize_message(messages.encode_joint_state(stamp_ns, wheels), JointState)
 
 
 def torque_command(stamp_ns: int, tau_r: float, tau_l: float) -> JointState:
@@ -131,7 +131,7 @@ def torque_command(stamp_ns: int, tau_r: float, tau_l: float) -> JointState:
 
     Joint names WHEEL_JOINTS; position and velocity stay empty.
     """
-    return deserialize_message(wire.encode_torque_command(stamp_ns, tau_r, tau_l), JointState)
+    return deserialize_message(messages.encode_torque_command(stamp_ns, tau_r, tau_l), JointState)
 
 
 # ------------------------------------------------------------------------------- references
@@ -145,7 +145,7 @@ def reference(stamp_ns: int, robot: str, ref: SlotReference) -> MultiDOFJointTra
     angular.z = omega (rad/s); accelerations[0] = (ax, ay, 0) m/s^2 and angular.z = alpha
     (rad/s^2).
     """
-    data = wire.encode_reference(stamp_ns, base_link(robot), ref)
+    data = messages.encode_reference(stamp_ns, base_link(robot), ref)
     return deserialize_message(data, MultiDOFJointTrajectory)
 
 
@@ -154,7 +154,7 @@ def reference(stamp_ns: int, robot: str, ref: SlotReference) -> MultiDOFJointTra
 
 def clock(stamp_ns: int) -> Clock:
     """Build ``/clock`` at ``stamp_ns`` (int ns)."""
-    return deserialize_message(wire.encode_clock(stamp_ns), Clock)
+    return deserialize_message(messages.encode_clock(stamp_ns), Clock)
 
 
 def formation_state(
@@ -167,7 +167,7 @@ def formation_state(
     ``angular.z`` = psi_dot (rad/s).
     """
     pose = Pose2D(x, y, psi, math.hypot(vx, vy), psi_dot)
-    return deserialize_message(wire.encode_odometry(stamp_ns, FORMATION_FRAME, pose), Odometry)
+    return deserialize_message(messages.encode_odometry(stamp_ns, FORMATION_FRAME, pose), Odometry)
 
 
 def formation_progress(stamp_ns: int, s: float) -> TimeReference:
@@ -176,5 +176,5 @@ def formation_progress(stamp_ns: int, s: float) -> TimeReference:
     header.stamp = t_k, time_ref = s (to the nanosecond), source ``virtual_structure``.
     Without formation feedback s = t; with it s falls behind t while the formation waits.
     """
-    data = wire.encode_time_reference(stamp_ns, round(s * _NS_PER_S), "virtual_structure")
+    data = messages.encode_time_reference(stamp_ns, round(s * _NS_PER_S), "virtual_structure")
     return deserialize_message(data, TimeReference)

@@ -12,7 +12,7 @@ through yellow to red (``EDGE_ERROR_RED`` and more), and the desired shape (id 3
 a closed line).
 
 Every value comes from the step's inputs and the trails' history, so markers are as
-deterministic as the other topics; they are encoded by ``wire.encode_marker_array``.
+deterministic as the other topics; they are encoded by ``messages.encode_marker_array``.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
-from . import wire
+from . import messages
 from .core.formation import Formation, StructureState
 from .core.robot import RobotParams
 from .core.types import Pose2D
@@ -90,10 +90,10 @@ class FormationView:
         for i, (robot, pose) in enumerate(zip(self.robots, truth, strict=True)):
             out += self._robot(make, robot, pose, slots[i], self.actual[i], self.desired[i])
         out += self._formation(make, structure, slots, truth)
-        return wire.encode_marker_array(out)
+        return messages.encode_marker_array(out)
 
     def _robot(self, make: _MarkerMaker, ns: str, pose: Pose2D, slot: tuple[float, float],
-               actual: deque, desired: deque) -> list[wire.MarkerSpec]:
+               actual: deque, desired: deque) -> list[messages.MarkerSpec]:
         r, b = self.params.wheel_radius, self.params.half_axle
         width = 0.4 * b  # wheel width drawn (m)
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
@@ -121,7 +121,7 @@ class FormationView:
 
     def _formation(self, make: _MarkerMaker, st: StructureState,
                    slots: Sequence[tuple[float, float]], truth: Sequence[Pose2D]
-                   ) -> list[wire.MarkerSpec]:
+                   ) -> list[messages.MarkerSpec]:
         b = self.params.half_axle
         out = []
         for marker_id, angle, colour in ((0, st.psi, X_AXIS), (1, st.psi + 0.5 * math.pi, Y_AXIS)):
@@ -150,13 +150,13 @@ class _MarkerMaker:
 
     def __call__(self, ns: str, marker_id: int, kind: int, colour: Rgba,
                  position: tuple[float, float, float], orientation: tuple[float, ...],
-                 scale: tuple[float, float, float]) -> wire.MarkerSpec:
+                 scale: tuple[float, float, float]) -> messages.MarkerSpec:
         pose = tuple(float(v) for v in (*position, *orientation))
-        return wire.MarkerSpec(self.stamp, wire.WORLD_FRAME, ns, marker_id, kind, pose,
+        return messages.MarkerSpec(self.stamp, messages.WORLD_FRAME, ns, marker_id, kind, pose,
                                tuple(float(v) for v in scale), colour)
 
     def line(self, ns: str, marker_id: int, kind: int, colour: Rgba,
-             points: Sequence[tuple[float, float]], width: float) -> wire.MarkerSpec:
+             points: Sequence[tuple[float, float]], width: float) -> messages.MarkerSpec:
         """A LINE_STRIP or LINE_LIST through ``points`` (m, z = 0) of this width (m)."""
         m = self(ns, marker_id, kind, colour, (0, 0, 0), (0, 0, 0, 1), (width, 0, 0))
         return m._replace(points=tuple((float(x), float(y), 0.0) for x, y in points))

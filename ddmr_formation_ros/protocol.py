@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from functools import cache
 from typing import TYPE_CHECKING, Any
 
-from . import messages as wire
+from . import messages
 from .bag.qos import QosSpec
 from .core.control import ControlOutput
 from .core.formation import StructureState
@@ -158,8 +158,8 @@ def odom_covariance(noise: NoiseSettings, params: RobotParams) -> tuple[Covarian
     big = UNMEASURED_VARIANCE
     pos, yaw = noise.position_stddev**2, noise.heading_stddev**2
     r, b, w = params.wheel_radius, params.half_axle, noise.wheel_speed_stddev**2
-    pose = wire.diagonal_covariance((pos, pos, big, big, big, yaw))
-    twist = wire.diagonal_covariance((0.5 * r * r * w, big, big, big, big,
+    pose = messages.diagonal_covariance((pos, pos, big, big, big, yaw))
+    twist = messages.diagonal_covariance((0.5 * r * r * w, big, big, big, big,
                                       0.5 * r * r * w / (b * b)))
     return pose, twist
 
@@ -168,17 +168,19 @@ def plant_messages(
     stamp: int,
     robot: str,
     sample: RobotSample,
-    covariance: tuple[Covariance, Covariance] = (wire.ZERO_COVARIANCE, wire.ZERO_COVARIANCE),
+    covariance: tuple[Covariance, Covariance] = (messages.ZERO_COVARIANCE,
+                                                 messages.ZERO_COVARIANCE),
 ) -> list[tuple[str, bytes]]:
     """Rule 1: serialized ground_truth, odom and joint_states of one robot for t_k.
 
     ``covariance``: the odom's pose and twist covariances (:func:`odom_covariance`); the ground
     truth is exact (zero covariances)."""
-    child = wire.base_link(robot)
+    child = messages.base_link(robot)
     return [
-        (GROUND_TRUTH, wire.encode_odometry(stamp, child, sample.ground_truth)),
-        (ODOM, wire.encode_odometry(stamp, child, sample.odom, wire.WORLD_FRAME, *covariance)),
-        (JOINT_STATES, wire.encode_joint_state(stamp, sample.wheels)),
+        (GROUND_TRUTH, messages.encode_odometry(stamp, child, sample.ground_truth)),
+        (ODOM, messages.encode_odometry(stamp, child, sample.odom, messages.WORLD_FRAME,
+                                        *covariance)),
+        (JOINT_STATES, messages.encode_joint_state(stamp, sample.wheels)),
     ]
 
 
@@ -186,7 +188,7 @@ def reference_messages(stamp: int, robots: Sequence[str], refs: Sequence[SlotRef
                        ) -> list[tuple[str, bytes]]:
     """Every robot's serialized reference for ``stamp`` (ns)."""
     return [
-        (robot_topic(r, REFERENCE), wire.encode_reference(stamp, wire.base_link(r), ref))
+        (robot_topic(r, REFERENCE), messages.encode_reference(stamp, messages.base_link(r), ref))
         for r, ref in zip(robots, refs, strict=True)
     ]
 
@@ -205,7 +207,7 @@ def tracking_error_messages(stamp: int, robots: Sequence[str], refs: Sequence[Sl
     its ground truth (:func:`tracking_error`)."""
     return [
         (robot_topic(r, TRACKING_ERROR),
-         wire.encode_vector3_stamped(stamp, *tracking_error(ref, pose)))
+         messages.encode_vector3_stamped(stamp, *tracking_error(ref, pose)))
         for r, ref, (_, pose) in zip(robots, refs, truth, strict=True)
     ]
 
@@ -222,7 +224,7 @@ def static_transforms(stamp: int, robots: Sequence[str], params: RobotParams
     angles are in joint_states)."""
     r, b = params.wheel_radius, params.half_axle
     return [
-        FrameTransform(stamp, wire.base_link(robot), wheel_frame(robot, side), 0.0, y, r, 0.0)
+        FrameTransform(stamp, messages.base_link(robot), wheel_frame(robot, side), 0.0, y, r, 0.0)
         for robot in robots
         for side, y in (("right", -b), ("left", b))
     ]
@@ -234,12 +236,12 @@ def dynamic_transforms(stamp: int, robots: Sequence[str], structure: StructureSt
     stamp of its ground truth) and world -> formation, the virtual structure's centre and
     heading psi, stamped ``stamp`` (int ns)."""
     out = [
-        FrameTransform(t, wire.WORLD_FRAME, wire.base_link(r), p.x, p.y, 0.0, p.yaw)
+        FrameTransform(t, messages.WORLD_FRAME, messages.base_link(r), p.x, p.y, 0.0, p.yaw)
         for r, (t, p) in zip(robots, truth, strict=True)
     ]
     st = structure
-    out.append(FrameTransform(stamp, wire.WORLD_FRAME, wire.FORMATION_FRAME, st.x, st.y, 0.0,
-                              st.psi))
+    out.append(FrameTransform(stamp, messages.WORLD_FRAME, messages.FORMATION_FRAME, st.x, st.y,
+                              0.0, st.psi))
     return out
 
 
@@ -260,7 +262,7 @@ class PlannerMessages:
         """The messages published once, at the start: /tf_static (when tf2_msgs is there)."""
         if not TF_AVAILABLE:
             return []
-        return [(TF_STATIC_TOPIC, wire.encode_tf(static_transforms(stamp, self.robots,
+        return [(TF_STATIC_TOPIC, messages.encode_tf(static_transforms(stamp, self.robots,
                                                                    self.params)))]
 
     def step(
@@ -274,18 +276,19 @@ class PlannerMessages:
         """Serialized /clock (lockstep only: real time runs on the system clock), every robot's
         reference and tracking error, the /formation/ topics and /tf of step k at ``stamp``
         (int ns), from the robots' ground truths (each with its own stamp, as decoded)."""
-        out = [(CLOCK_TOPIC, wire.encode_clock(stamp))] if self.lockstep else []
+        out = [(CLOCK_TOPIC, messages.encode_clock(stamp))] if self.lockstep else []
         out += reference_messages(stamp, self.robots, refs)
         out += tracking_error_messages(stamp, self.robots, refs, truth)
         st = structure
         speed = math.hypot(st.vx, st.vy)
         pose = Pose2D(st.x, st.y, st.psi, speed, st.psi_dot)
-        out.append((FORMATION_STATE, wire.encode_odometry(stamp, wire.FORMATION_FRAME, pose)))
+        out.append((FORMATION_STATE,
+                    messages.encode_odometry(stamp, messages.FORMATION_FRAME, pose)))
         s_ns = round(st.s * 1e9)
         out.append((FORMATION_PROGRESS,
-                    wire.encode_time_reference(stamp, s_ns, "virtual_structure")))
+                    messages.encode_time_reference(stamp, s_ns, "virtual_structure")))
         if TF_AVAILABLE and self.clock.tf_due(k):
-            out.append((TF_TOPIC, wire.encode_tf(dynamic_transforms(stamp, self.robots, st,
+            out.append((TF_TOPIC, messages.encode_tf(dynamic_transforms(stamp, self.robots, st,
                                                                     truth))))
         if self.clock.markers_due(k):
             slots = [(r.x, r.y) for r in refs]
@@ -297,7 +300,7 @@ class PlannerMessages:
 def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, bytes]:
     """Rule 3: one robot's serialized wheel_torque_cmd for t_k (relative name): the torques
     (effort) and the wheel-speed reference eta_d they track (velocity)."""
-    return TORQUE_CMD, wire.encode_torque_command(
+    return TORQUE_CMD, messages.encode_torque_command(
         stamp, cmd.tau_r, cmd.tau_l, (cmd.eta_d_r, cmd.eta_d_l)
     )
 
@@ -305,7 +308,7 @@ def controller_message(stamp: int, cmd: ControlOutput) -> tuple[str, bytes]:
 def stop_message(stamp: int) -> tuple[str, bytes]:
     """A real-time controller's safe stop: zero torque and an empty velocity (it tracks no
     wheel-speed reference), which tells the planner it is not yet, or no longer, tracking."""
-    return TORQUE_CMD, wire.encode_torque_command(stamp, 0.0, 0.0)
+    return TORQUE_CMD, messages.encode_torque_command(stamp, 0.0, 0.0)
 
 
 LOCKSTEP = QosSpec(depth=10000)

@@ -1,6 +1,6 @@
 """The shipped scenarios by role, without importing anything heavy (the CLI's help reads them).
 
-:mod:`ddmr_formation_ros.reproduce` runs them: the paper's four always, the optional ones when
+:mod:`ddmr_formation_ros.jobs.reproduce` runs them: the paper's four always, the optional ones when
 their file is shipped in ``config/``.
 """
 
@@ -17,3 +17,9 @@ OTHER_SCENARIOS: tuple[str, ...] = ("morph", "lemniscate")
 """A formation changing shape, and the lemniscate trajectory (optional)."""
 OPTIONAL_SCENARIOS: tuple[str, ...] = PUSH_SCENARIOS + N_ROBOT_SCENARIOS + OTHER_SCENARIOS
 """Run and reported only when config/<name>.yaml exists."""
+
+
+def paper_name(index: int) -> str:
+    """The paper's name of the robot at formation position ``index`` (0: the leader): R_L,
+    then R_F1, R_F2, ..."""
+    return "R_L" if index == 0 else f"R_F{index}"

@@ -86,7 +86,7 @@ def test_bad_input_is_one_parameter_error() -> None:
 
 
 def test_the_module_and_the_function_share_the_name() -> None:
-    from ddmr_formation_ros.simulate import simulate as write_bag  # the bag writer
+    from ddmr_formation_ros.jobs.simulate import simulate as write_bag  # the bag writer
 
     assert callable(d.simulate) and callable(write_bag)
     assert isinstance(d.__version__, str) and d.__version__ != "unknown"

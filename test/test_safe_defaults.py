@@ -25,15 +25,15 @@ import yaml
 from domain_coordinator import domain_id
 from support import REPO, kill_all, run_cli, unique_config, wait_gone
 
-from ddmr_formation_ros import wire
+from ddmr_formation_ros import messages
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import open_bag
 from ddmr_formation_ros.bag.writer import BagWriter
 from ddmr_formation_ros.core.errors import ParameterError
+from ddmr_formation_ros.jobs.simulate import simulate
 from ddmr_formation_ros.launcher.launch import ros_environment
 from ddmr_formation_ros.ros_env import DISCOVERY_RANGE, apply_ros_defaults
 from ddmr_formation_ros.settings import load_settings, read_parameter_file, settings_from_values
-from ddmr_formation_ros.simulate import simulate
 
 PACKAGE = REPO / "ddmr_formation_ros"
 SOURCES = sorted(PACKAGE.rglob("*.py"))
@@ -314,7 +314,7 @@ def _one_line_error(r: subprocess.CompletedProcess, *words: str) -> None:
 def _write_one(path: Path) -> BagWriter:
     bag = BagWriter(path)
     handle = bag.add_topic("/robot1/wheel_torque_cmd", "sensor_msgs/msg/JointState")
-    bag.write(handle, 0, wire.encode_torque_command(0, 1.0, -1.0))
+    bag.write(handle, 0, messages.encode_torque_command(0, 1.0, -1.0))
     bag.close()
     return bag
 
@@ -414,7 +414,7 @@ def test_export_keeps_every_file_in_its_directory(tmp_path) -> None:
     bag = BagWriter(tmp_path / "bag")
     for topic in ("/../../evil", "/..", "/a/../../b"):
         h = bag.add_topic(topic, "sensor_msgs/msg/JointState")
-        bag.write(h, 0, wire.encode_torque_command(0, 1.0, -1.0))
+        bag.write(h, 0, messages.encode_torque_command(0, 1.0, -1.0))
     bag.close()
     r = run_cli("export", str(tmp_path / "bag"), "--csv", str(tmp_path / "csv"))
     assert r.returncode == 0, r.stderr

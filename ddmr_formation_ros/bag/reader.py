@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ddmr_formation_ros import wire
+from ddmr_formation_ros import messages
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.metadata import METADATA_FILE, topic_entries
 from ddmr_formation_ros.bag.source import (
@@ -464,7 +464,7 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
     controller's wheel-speed reference) from a bag.
 
     A robot is any namespace with both ``/<robot>/ground_truth`` and ``/<robot>/reference``.
-    Messages are decoded straight from their CDR bytes (:mod:`ddmr_formation_ros.wire`); a
+    Messages are decoded straight from their CDR bytes (:mod:`ddmr_formation_ros.messages`); a
     message that does not decode gives NaNs in its row. Rows are the ground-truth stamps:
 
     * lockstep bags stamp both topics t_k, so the rows are the stamps present on both;
@@ -476,8 +476,8 @@ def read_run(path: str | os.PathLike[str]) -> RunData:
       it starts and until they are stopped after it ended).
 
     Reads only these topics, through the MCAP indexes, decoding whole topics at once
-    (:mod:`.run_decode`); a file without usable indexes is read record by record instead, with
-    the same results.
+    (:mod:`ddmr_formation_ros.messages.columns`); a file without usable indexes is read record
+    by record instead, with the same results.
 
     Raises:
         BagError: see :func:`open_bag`; also when the data files hold fewer messages of these
@@ -556,8 +556,8 @@ def _read_run_indexed(path: Path, files: list[Path], info: dict[str, Any] | None
                       ) -> RunData | None:
     """:func:`read_run` through the MCAP indexes (``info``: the bag's metadata); None when a
     file's indexes are unusable."""
-    from ddmr_formation_ros.bag import run_decode
     from ddmr_formation_ros.bag.mcap_index import IndexUnusable, read_channels
+    from ddmr_formation_ros.messages import columns as run_decode
 
     decoders = {"ground_truth": run_decode.decode_actual, "reference": run_decode.decode_desired,
                 "wheel_torque_cmd": run_decode.decode_command,
@@ -635,7 +635,7 @@ def _at_stamps(series: tuple[NDArray[np.int64], FloatArray] | None, stamps: NDAr
 def _read_run_records(path: Path, info: dict[str, Any] | None = None) -> RunData:
     """:func:`read_run` reading every record of the wanted topics (any readable bag;
     ``info``: its metadata)."""
-    from ddmr_formation_ros.bag import run_decode
+    from ddmr_formation_ros.messages import columns as run_decode
 
     with open_bag(path) as bag:
         robots = sorted(
@@ -664,20 +664,20 @@ def _read_run_records(path: Path, info: dict[str, Any] | None = None) -> RunData
         for topic, _, _, raw in bag.raw_messages(handlers):
             robot, kind = handlers[topic]
             try:
-                stamp = wire.read_stamp(raw)
+                stamp = messages.read_stamp(raw)
             except struct.error:  # too short to hold a stamp: not a sample
                 continue
             try:
                 if kind == "actual":
                     actual[robot][stamp] = run_decode.actual_row(raw)
                 elif kind == "desired":
-                    desired[robot][stamp] = wire.decode_reference(raw)[1]
+                    desired[robot][stamp] = messages.decode_reference(raw)[1]
                 elif kind == "command":
                     command[robot][stamp] = run_decode.command_row(raw)
                 else:
-                    w = wire.decode_joint_state(raw)[1]
+                    w = messages.decode_joint_state(raw)[1]
                     speed[robot][stamp] = (w.speed_r, w.speed_l)
-            except ValueError:  # wire.WireError, or a name that is not UTF-8
+            except ValueError:  # messages.WireError, or a name that is not UTF-8
                 table = {"actual": actual, "desired": desired, "command": command, "speed": speed}
                 table[kind][robot][stamp] = (
                     None if kind == "desired" else _NAN2 if kind == "speed" else

@@ -1,5 +1,5 @@
 """``ddmr-formation bench``: real-time factors, scaling with the number of robots and the
-real-time capacity of the graph (ddmr_formation_ros.bench and .capacity)."""
+real-time capacity of the graph (ddmr_formation_ros.jobs.bench and .capacity)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from .common import add_command
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Run the benchmark the options select; return its exit status."""
-    from ..bench import run_bench, run_scaling
+    from ..jobs.bench import run_bench, run_scaling
 
     if args.realtime_capacity:
-        from ..capacity import run_capacity
+        from ..jobs.capacity import run_capacity
 
         return run_capacity(args)
     if args.robots:

@@ -1,4 +1,4 @@
-"""``ddmr-formation plot BAG [BAG_B] -o DIR``: the run's figures (see ddmr_formation_ros.plot).
+"""``ddmr-formation plot BAG [BAG_B] -o DIR``: the run's figures (see ddmr_formation_ros.jobs.plot).
 
 Writes paths, tracking_errors, wheel_speeds, torques and formation (``--format`` png, pdf or
 svg, ``--dpi``) into DIR (created if missing) and prints their paths; a second bag is
@@ -17,7 +17,7 @@ from pathlib import Path
 from ..exit_codes import EXIT_BAD_INPUT
 from .common import add_command
 
-FORMATS = ("png", "pdf", "svg")  # ddmr_formation_ros.plot.FORMATS (not imported: fast start)
+FORMATS = ("png", "pdf", "svg")  # ddmr_formation_ros.jobs.plot.FORMATS (not imported: fast start)
 ANIMATION_NAME = "formation.gif"
 
 
@@ -33,7 +33,7 @@ def _positive_int(text: str) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Run ``plot``; return the exit status."""
-    from ..plot import PlotError, plot_bag
+    from ..jobs.plot import PlotError, plot_bag
 
     animate = None
     if args.animate is not None:

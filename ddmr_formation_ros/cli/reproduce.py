@@ -1,5 +1,5 @@
 """``ddmr-formation reproduce``: the paper's MSE table from the ROS graph (see
-ddmr_formation_ros.reproduce).
+ddmr_formation_ros.jobs.reproduce).
 
 Runs the scenarios through the graph in lockstep, writes their bags, figures and REPORT.md into
 the output directory, byte for byte the same on every run. Bad input (an unknown scenario, an
@@ -26,7 +26,7 @@ def _scenario_list(text: str) -> tuple[str, ...]:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run ``reproduce``; return the exit status."""
-    from ..reproduce import Options, ReproduceError, reproduce
+    from ..jobs.reproduce import Options, ReproduceError, reproduce
 
     options = Options(
         out=Path(args.out),

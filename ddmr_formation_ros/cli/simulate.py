@@ -1,5 +1,5 @@
 """``ddmr-formation simulate``: a scenario on the offline core, without ROS transport, into a
-bag that equals the graph's lockstep bag byte for byte (see ddmr_formation_ros.simulate)."""
+bag that equals the graph's lockstep bag byte for byte (see ddmr_formation_ros.jobs.simulate)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the scenario, write the bag, print its path and metrics. Exit 0."""
     from ..analysis import metrics_from_bag
     from ..core.metrics import format_table
-    from ..simulate import simulate
+    from ..jobs.simulate import simulate
 
     out = Path(args.out)
     written = simulate(settings(args), out, show_progress=not args.quiet,

@@ -39,8 +39,8 @@ def _grid(items: list[str]) -> dict[str, tuple[Any, ...]]:
     length (``controller.outer_gain=20,30`` gives [20, 20] and [30, 30]; sweep.broadcast)."""
     import yaml
 
+    from ..jobs.sweep import SEED, broadcast
     from ..settings import parse_yaml
-    from ..sweep import SEED, broadcast
 
     grid: dict[str, tuple[Any, ...]] = {}
     for item in items:
@@ -64,7 +64,7 @@ def _grid(items: list[str]) -> dict[str, tuple[Any, ...]]:
 
 def _client(args: argparse.Namespace):
     """The Dask client and its closer: the --scheduler's, or a new LocalCluster's."""
-    from ..sweep import local_client, remote_client
+    from ..jobs.sweep import local_client, remote_client
 
     if args.scheduler is None:
         if args.workers is not None and args.workers < 1:
@@ -79,7 +79,7 @@ def _client(args: argparse.Namespace):
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Check the input, connect, run the sweep; print where it wrote. Exit 0."""
-    from ..sweep import SweepPlan, execute, finished, parts_dir
+    from ..jobs.sweep import SweepPlan, execute, finished, parts_dir
 
     plan = SweepPlan(args.scenario, _seeds(args), _grid(args.grid), args.duration, args.bags)
     plan.validate()

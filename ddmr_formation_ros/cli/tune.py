@@ -1,4 +1,4 @@
-"""``ddmr-formation tune --out DIR``: the controller tuning study (``ddmr_formation_ros.tuning``).
+"""``ddmr-formation tune --out DIR``: the controller tuning study (``jobs.tuning``).
 
 Runs the offline core over a grid of gains and writes DIR/tuning.csv and DIR/tuning.png (the
 trade-off between tracking and smoothness that docs/tuning.md shows).
@@ -14,7 +14,7 @@ from .common import add_command
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Run the study; print where it wrote. Exit 0."""
-    from ..tuning import run
+    from ..jobs.tuning import run
 
     out = Path(args.out)
     code = run(out, show_progress=not args.quiet)

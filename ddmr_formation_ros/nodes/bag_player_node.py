@@ -44,7 +44,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from .. import wire
 from ..bag.errors import BagError
 from ..bag.player import (
     CLOCK_TOPIC,
@@ -247,7 +246,7 @@ class BagPlayerNode(Node):
                 self.clock.seek(plan.start_ns, time.monotonic())
                 continue
             if self._clock_pub is not None and now >= next_tick:
-                self._clock_pub.publish(wire.encode_clock(bag_now))
+                self._clock_pub.publish(messages.encode_clock(bag_now))
                 next_tick = max(next_tick + period, now)
             due = self.clock.wall_at(pending[1])
             wake = min(w for w in (due, next_tick if period else None, now + _MAX_WAIT)

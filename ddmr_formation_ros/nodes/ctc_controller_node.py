@@ -19,8 +19,8 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from .. import messages
 from .. import protocol as proto
-from .. import wire
 from ..conversions import base_link
 from ..core.control import ControlOutput, LeaderFollowerController
 from ..settings import Settings
@@ -56,7 +56,7 @@ class CtcControllerNode(FormationNode):
             self.inputs = RealtimeInputs(self, topics, self.act_realtime,
                                          tick=(proto.ODOM, proto.JOINT_STATES))
         joint = base_link(self.robot)
-        self.decode_reference = lambda data: wire.decode_reference(data, joint)
+        self.decode_reference = lambda data: messages.decode_reference(data, joint)
         qos = proto.input_qos(not self.lockstep)
         self.create_subscription(Odometry, proto.ODOM, self.on_odom, qos, raw=True)
         self.create_subscription(JointState, proto.JOINT_STATES, self.on_joints, qos, raw=True)
@@ -74,13 +74,13 @@ class CtcControllerNode(FormationNode):
                                      resume=self.controller.reset)
 
     def on_odom(self, data: bytes) -> None:
-        self.inputs.receive(proto.ODOM, data, wire.decode_odometry)
+        self.inputs.receive(proto.ODOM, data, messages.decode_odometry)
 
     def on_leader_odom(self, data: bytes) -> None:
-        self.inputs.receive(proto.LEADER_ODOM, data, wire.decode_odometry)
+        self.inputs.receive(proto.LEADER_ODOM, data, messages.decode_odometry)
 
     def on_joints(self, data: bytes) -> None:
-        self.inputs.receive(proto.JOINT_STATES, data, wire.decode_joint_state)
+        self.inputs.receive(proto.JOINT_STATES, data, messages.decode_joint_state)
 
     def on_reference(self, data: bytes) -> None:
         self.inputs.receive(proto.REFERENCE, data, self.decode_reference)

@@ -27,8 +27,8 @@ from sensor_msgs.msg import JointState, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from .. import messages
 from .. import protocol as proto
-from .. import wire
 from ..core.types import Pose2D
 from ..settings import Settings
 from .base import EXIT_DIVERGED, FormationNode, finite, run_node
@@ -87,7 +87,7 @@ class FormationPlannerNode(FormationNode):
         for r in self.robots:
             self.create_subscription(
                 Odometry, topics[r],
-                lambda data, r=r: receive(r, data, wire.decode_odometry), inputs, raw=True,
+                lambda data, r=r: receive(r, data, messages.decode_odometry), inputs, raw=True,
             )
         self.tracking: set[str] = set()  # real time: robots whose controller tracks its slot
         self.command_subs = [] if self.lockstep else [
@@ -126,7 +126,7 @@ class FormationPlannerNode(FormationNode):
         """Real time, before the start: a command with a wheel-speed reference means the
         robot's controller has its reference and tracks it."""
         try:
-            _, speed_ref = wire.decode_speed_reference(data)
+            _, speed_ref = messages.decode_speed_reference(data)
         except ValueError:
             return  # the plant rejects (and reports) a bad command; here it only does not count
         if speed_ref is not None:

@@ -15,8 +15,8 @@ from typing import Any
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
+from .. import messages
 from .. import protocol as proto
-from .. import wire
 from .base import EXIT_BAD_INPUT, EXIT_DIVERGED, FormationNode, run_node
 from .lockstep import LockstepInput
 
@@ -45,7 +45,7 @@ class PlantNode(FormationNode):
         self.gate.add(self.pubs[proto.JOINT_STATES], consumers=1)  # the controller
         command_topic = self.topic(proto.TORQUE_CMD)
         if self.lockstep:
-            self.command = LockstepInput(self, command_topic, wire.decode_torque_command,
+            self.command = LockstepInput(self, command_topic, messages.decode_torque_command,
                                          self.apply_command)
             receive = self.command.receive
         else:
@@ -109,9 +109,9 @@ class PlantNode(FormationNode):
     # -- real time --------------------------------------------------------------------------
     def hold_command(self, data: bytes) -> None:
         """The latest good command, applied until graph.input_timeout after it came; one
-        that cannot be used (see wire.decode_torque_command) is rejected."""
+        that cannot be used (see messages.decode_torque_command) is rejected."""
         try:
-            _, self.latest_command = wire.decode_torque_command(data)
+            _, self.latest_command = messages.decode_torque_command(data)
         except ValueError as exc:
             self.rejects.reject(self.command_topic, str(exc))
             return

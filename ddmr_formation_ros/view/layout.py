@@ -27,8 +27,8 @@ from typing import Any
 
 import foxglove.layouts as fl
 
+from .. import messages
 from .. import protocol as proto
-from .. import wire
 
 ROBOTS = ("robot1", "robot2", "robot3")
 """The robots of the shipped layout: the formation of the shipped three-robot scenarios."""
@@ -58,8 +58,8 @@ def _three_d() -> dict[str, Any]:
               proto.TF_TOPIC: fl.BaseRendererBaseSettings(visible=True)}
     camera = fl.ThreeDeeCameraState(perspective=False, distance=12.0, phi=0.0, theta_offset=0.0,
                                     target=(0.0, 0.0, 0.0), target_offset=(0.0, 0.0, 0.0))
-    return _config(fl.ThreeDeeConfig(fixed_frame=wire.WORLD_FRAME,
-                                     follow_tf=wire.WORLD_FRAME, follow_mode="follow-none",
+    return _config(fl.ThreeDeeConfig(fixed_frame=messages.WORLD_FRAME,
+                                     follow_tf=messages.WORLD_FRAME, follow_mode="follow-none",
                                      camera_state=camera, topics=topics), "formation")
 
 

@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ddmr_formation_ros import conversions as conv
-from ddmr_formation_ros import messages as wire
+from ddmr_formation_ros import messages
 from ddmr_formation_ros.core.types import WHEEL_JOINTS, Pose2D, SlotReference, WheelState
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -61,8 +61,8 @@ def test_time_round_trip_is_exact(ns: int) -> None:
 def test_odometry_round_trip(
     ns: int, x: float, y: float, yaw: float, v: float, omega: float
 ) -> None:
-    data = wire.encode_odometry(ns, "robot2/base_link", Pose2D(x, y, yaw, v, omega))
-    stamp, pose = wire.decode_odometry(data)
+    data = messages.encode_odometry(ns, "robot2/base_link", Pose2D(x, y, yaw, v, omega))
+    stamp, pose = messages.decode_odometry(data)
     assert stamp == ns
     assert (pose.x, pose.y, pose.v, pose.omega) == (x, y, v, omega)
     assert same_angle(pose.yaw, yaw)
@@ -79,15 +79,15 @@ def test_odometry_round_trip(
         q = m.pose.pose.orientation
         assert math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y**2 + q.z**2)) == pose.yaw
         assert (m.twist.twist.linear.x, m.twist.twist.angular.z) == (v, omega)
-    assert wire.decode_odometry(rclpy_bytes(msg)) == (stamp, pose)
+    assert messages.decode_odometry(rclpy_bytes(msg)) == (stamp, pose)
 
 
 @settings(max_examples=200)
 @given(stamps, st.lists(finite, min_size=6, max_size=6))
 def test_joint_state_round_trip(ns: int, values: list[float]) -> None:
     wheels = WheelState(*values)
-    data = wire.encode_joint_state(ns, wheels)
-    assert wire.decode_joint_state(data) == (ns, wheels)
+    data = messages.encode_joint_state(ns, wheels)
+    assert messages.decode_joint_state(data) == (ns, wheels)
     msg = deserialize_message(data, JointState)
     bag = rosbags(data, "sensor_msgs/msg/JointState")
     for m in (msg, bag):
@@ -95,7 +95,7 @@ def test_joint_state_round_trip(ns: int, values: list[float]) -> None:
         assert list(m.position) == [wheels.angle_r, wheels.angle_l]
         assert list(m.velocity) == [wheels.speed_r, wheels.speed_l]
         assert list(m.effort) == [wheels.effort_r, wheels.effort_l]
-    assert wire.decode_joint_state(rclpy_bytes(msg)) == (ns, wheels)
+    assert messages.decode_joint_state(rclpy_bytes(msg)) == (ns, wheels)
 
 
 def test_joint_state_maps_by_name() -> None:
@@ -104,25 +104,25 @@ def test_joint_state_maps_by_name() -> None:
     msg.position = array("d", [2.0, 1.0])
     msg.velocity = array("d", [4.0, 3.0])
     msg.effort = array("d", [6.0, 5.0])
-    assert wire.decode_joint_state(rclpy_bytes(msg))[1] == WheelState(1.0, 2.0, 3.0, 4.0, 5.0,
+    assert messages.decode_joint_state(rclpy_bytes(msg))[1] == WheelState(1.0, 2.0, 3.0, 4.0, 5.0,
                                                                       6.0)
 
 
 @given(stamps, finite, finite)
 def test_torque_command_round_trip(ns: int, tau_r: float, tau_l: float) -> None:
-    data = wire.encode_torque_command(ns, tau_r, tau_l)
-    assert wire.decode_torque_command(data) == (ns, (tau_r, tau_l))
-    assert wire.decode_speed_reference(data) == (ns, None)
+    data = messages.encode_torque_command(ns, tau_r, tau_l)
+    assert messages.decode_torque_command(data) == (ns, (tau_r, tau_l))
+    assert messages.decode_speed_reference(data) == (ns, None)
     msg = deserialize_message(data, JointState)
     bag = rosbags(data, "sensor_msgs/msg/JointState")
     for m in (msg, bag):
         assert len(m.position) == 0 and len(m.velocity) == 0
         assert list(m.effort) == [tau_r, tau_l]
     msg.name = list(reversed(WHEEL_JOINTS))
-    assert wire.decode_torque_command(rclpy_bytes(msg))[1] == (tau_l, tau_r)
-    with_ref = wire.encode_torque_command(ns, tau_r, tau_l, (tau_l, tau_r))
+    assert messages.decode_torque_command(rclpy_bytes(msg))[1] == (tau_l, tau_r)
+    with_ref = messages.encode_torque_command(ns, tau_r, tau_l, (tau_l, tau_r))
     assert list(deserialize_message(with_ref, JointState).velocity) == [tau_l, tau_r]
-    assert wire.decode_speed_reference(with_ref) == (ns, (tau_l, tau_r))
+    assert messages.decode_speed_reference(with_ref) == (ns, (tau_l, tau_r))
 
 
 @pytest.mark.parametrize(
@@ -138,12 +138,12 @@ def test_wrong_joint_names_are_rejected(names: list[str], field: str) -> None:
     msg = conv.joint_state(0, WheelState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     msg.name = names
     with pytest.raises(ValueError, match=f"field '{field}'") as err:
-        wire.decode_joint_state(rclpy_bytes(msg))
+        messages.decode_joint_state(rclpy_bytes(msg))
     assert "\n" not in str(err.value)
     cmd = conv.torque_command(0, 0.0, 0.0)
     cmd.name = names
     with pytest.raises(ValueError, match=f"field '{field}'"):
-        wire.decode_torque_command(rclpy_bytes(cmd))
+        messages.decode_torque_command(rclpy_bytes(cmd))
 
 
 @pytest.mark.parametrize("field", ["position", "velocity", "effort"])
@@ -151,7 +151,7 @@ def test_wrong_lengths_are_rejected(field: str) -> None:
     msg = conv.joint_state(0, WheelState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     setattr(msg, field, array("d", [1.0]))
     with pytest.raises(ValueError, match=f"field '{field}' must have 2 values"):
-        wire.decode_joint_state(rclpy_bytes(msg))
+        messages.decode_joint_state(rclpy_bytes(msg))
 
 
 @pytest.mark.parametrize("field", ["position", "velocity", "effort"])
@@ -160,22 +160,22 @@ def test_non_finite_wheel_values_are_rejected(field: str, bad: float) -> None:
     msg = conv.joint_state(0, WheelState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     setattr(msg, field, array("d", [0.0, bad]))
     with pytest.raises(ValueError, match=f"field '{field}' is not finite"):
-        wire.decode_joint_state(rclpy_bytes(msg))
+        messages.decode_joint_state(rclpy_bytes(msg))
 
 
 def test_torque_command_rejects_nan_and_wrong_length() -> None:
     with pytest.raises(ValueError, match="field 'effort' is not finite"):
-        wire.decode_torque_command(wire.encode_torque_command(0, 1.0, math.nan))
+        messages.decode_torque_command(messages.encode_torque_command(0, 1.0, math.nan))
     msg = conv.torque_command(0, 1.0, 2.0)
     msg.effort = array("d", [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="field 'effort' must have 2 values"):
-        wire.decode_torque_command(rclpy_bytes(msg))
+        messages.decode_torque_command(rclpy_bytes(msg))
 
 
 def test_odometry_rejects_nan() -> None:
-    data = wire.encode_odometry(0, "robot1/base_link", Pose2D(math.nan, 0.0, 0.0, 0.0, 0.0))
+    data = messages.encode_odometry(0, "robot1/base_link", Pose2D(math.nan, 0.0, 0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match=r"field 'pose\.position\.x' is not finite"):
-        wire.decode_odometry(data)
+        messages.decode_odometry(data)
 
 
 slots = st.builds(
@@ -186,8 +186,8 @@ slots = st.builds(
 @settings(max_examples=200)
 @given(stamps, slots)
 def test_reference_round_trip(ns: int, ref: SlotReference) -> None:
-    data = wire.encode_reference(ns, "robot3/base_link", ref)
-    stamp, back = wire.decode_reference(data, "robot3/base_link")
+    data = messages.encode_reference(ns, "robot3/base_link", ref)
+    stamp, back = messages.decode_reference(data, "robot3/base_link")
     assert stamp == ns
     assert same_angle(back.theta, ref.theta)
     fields = ("x", "y", "vx", "vy", "omega", "ax", "ay", "alpha")
@@ -207,30 +207,30 @@ def test_reference_round_trip(ns: int, ref: SlotReference) -> None:
                                                                      ref.omega)
         assert (a.linear.x, a.linear.y, a.linear.z, a.angular.z) == (ref.ax, ref.ay, 0.0,
                                                                      ref.alpha)
-    assert wire.decode_reference(rclpy_bytes(msg)) == (stamp, back)
+    assert messages.decode_reference(rclpy_bytes(msg)) == (stamp, back)
 
 
 def test_reference_rejections_name_the_field() -> None:
     ref = SlotReference(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="field 'joint_names'"):
-        wire.decode_reference(wire.encode_reference(0, "robot1/base_link", ref),
+        messages.decode_reference(messages.encode_reference(0, "robot1/base_link", ref),
                               "robot2/base_link")
     msg = conv.reference(0, "robot1", ref)
     msg.points[0].velocities[0].angular.z = math.nan
     with pytest.raises(ValueError, match=r"field 'velocities\[0\].angular.z'"):
-        wire.decode_reference(rclpy_bytes(msg))
+        messages.decode_reference(rclpy_bytes(msg))
     msg = conv.reference(0, "robot1", ref)
     msg.points[0].accelerations = []
     with pytest.raises(ValueError, match=r"field 'points\[0\].accelerations' must hold exactly"):
-        wire.decode_reference(rclpy_bytes(msg))
+        messages.decode_reference(rclpy_bytes(msg))
     msg.points = []
     with pytest.raises(ValueError, match="field 'points' must hold exactly 1 element, got 0"):
-        wire.decode_reference(rclpy_bytes(msg))
+        messages.decode_reference(rclpy_bytes(msg))
 
 
 def test_vector3_stamped_round_trip() -> None:
-    data = wire.encode_vector3_stamped(7, 0.5, -0.25, 0.125)
-    assert wire.decode_vector3_stamped(data) == (7, "world", (0.5, -0.25, 0.125))
+    data = messages.encode_vector3_stamped(7, 0.5, -0.25, 0.125)
+    assert messages.decode_vector3_stamped(data) == (7, "world", (0.5, -0.25, 0.125))
     v = rosbags(data, "geometry_msgs/msg/Vector3Stamped").vector
     assert (v.x, v.y, v.z) == (0.5, -0.25, 0.125)
 
@@ -242,7 +242,7 @@ def test_formation_state_twist_is_in_the_structure_frame() -> None:
     assert msg.twist.twist.linear.x == pytest.approx(0.3)
     assert msg.twist.twist.linear.y == pytest.approx(0.0, abs=1e-15)
     assert msg.twist.twist.angular.z == 0.1
-    assert wire.decode_odometry(rclpy_bytes(msg))[1].yaw == pytest.approx(psi)
+    assert messages.decode_odometry(rclpy_bytes(msg))[1].yaw == pytest.approx(psi)
 
 
 def test_clock() -> None:

@@ -13,7 +13,7 @@ import yaml
 from rclpy.serialization import serialize_message
 
 from ddmr_formation_ros import conversions as conv
-from ddmr_formation_ros import wire
+from ddmr_formation_ros import messages
 from ddmr_formation_ros.analysis import metrics_from_run
 from ddmr_formation_ros.bag import export as export_mod
 from ddmr_formation_ros.bag import tidy as tidy_mod
@@ -92,16 +92,16 @@ def odd_bag(path: Path, broken: bool = True, **options: object) -> None:
             ("/chatter", "std_msgs/msg/String"))}
         for k in range(12):
             ns = k * 10 * MS
-            gt = wire.encode_odometry(ns, "robot1/base_link", pose(k))
+            gt = messages.encode_odometry(ns, "robot1/base_link", pose(k))
             if k == 3:
-                gt = wire.encode_odometry(ns, "robot1/base_link",
+                gt = messages.encode_odometry(ns, "robot1/base_link",
                                           Pose2D(math.nan, 0.0, 0.0, 0.0, 0.0))
             elif k == 4:
                 raw = bytearray(gt)
                 struct.pack_into("<4d", raw, len(raw) - 8 * (36 + 6 + 36) - 32, 0.0, 0.0, 0.0, 0.0)
                 gt = bytes(raw)
             elif k == 5:
-                gt = wire.encode_odometry(ns, "robot1/a_longer_base_link", pose(k))
+                gt = messages.encode_odometry(ns, "robot1/a_longer_base_link", pose(k))
             elif k == 6:
                 gt = serialize_message(conv.odometry(ns, "robot1", pose(k))) + b"\0" * 8
             elif k == 7 and broken:
@@ -111,13 +111,13 @@ def odd_bag(path: Path, broken: bool = True, **options: object) -> None:
             bag.write(h["/robot1/ground_truth"], ns, gt)
             if k == 8:
                 bag.write(h["/robot1/ground_truth"], ns,
-                          wire.encode_odometry(ns, "robot1/base_link", pose(100)))
-            ref = wire.encode_reference(ns, "robot1", slot(k))
+                          messages.encode_odometry(ns, "robot1/base_link", pose(100)))
+            ref = messages.encode_reference(ns, "robot1", slot(k))
             if k == 6:
                 ref = serialize_message(conv.reference(ns, "robot1", slot(k)))
             bag.write(h["/robot1/reference"], ns, ref)
             wheels = WheelState(0.1 * k, 0.2 * k, 1.0 + k, 2.0 + k, 0.0, 0.0)
-            js = wire.encode_joint_state(ns, wheels)
+            js = messages.encode_joint_state(ns, wheels)
             if k >= 5:
                 msg = conv.joint_state(ns, wheels)
                 msg.name = list(reversed(msg.name))
@@ -127,16 +127,16 @@ def odd_bag(path: Path, broken: bool = True, **options: object) -> None:
             bag.write(h["/robot1/joint_states"], ns, js)
             tau = (math.nan, 1.0) if k == 2 else (0.1 * k, -0.1 * k)
             eta = (3.0 + k, 4.0 + k) if k % 2 == 0 else None
-            cmd = wire.encode_torque_command(ns, *tau, (math.nan, 1.0) if k == 10 else eta)
+            cmd = messages.encode_torque_command(ns, *tau, (math.nan, 1.0) if k == 10 else eta)
             if k == 11:
                 msg = conv.torque_command(ns, *tau)
                 msg.velocity = [1.0, 2.0, 3.0]
                 cmd = conv.serialize(msg)
             bag.write(h["/robot1/wheel_torque_cmd"], ns, cmd)
             bag.write(h["/robot2/ground_truth"], ns,
-                      wire.encode_odometry(ns, "robot2/base_link", pose(k, -1.0)))
+                      messages.encode_odometry(ns, "robot2/base_link", pose(k, -1.0)))
             bag.write(h["/robot2/reference"], ns + 3 * MS,
-                      wire.encode_reference(ns + 3 * MS, "robot2", slot(k)))
+                      messages.encode_reference(ns + 3 * MS, "robot2", slot(k)))
             bag.write(h["/chatter"], ns, conv.serialize(_string(f"hello, {k}")))
 
 
@@ -192,8 +192,8 @@ def test_indexed_read_run_on_split_zstd_bag_and_single_file(tmp_path: Path) -> N
 @pytest.mark.parametrize("scenario", ["circle", "eight_disturbed"])
 def test_indexed_read_run_equals_records_on_simulated_bag(tmp_path: Path, scenario: str
                                                           ) -> None:
+    from ddmr_formation_ros.jobs.simulate import simulate
     from ddmr_formation_ros.settings import load_settings
-    from ddmr_formation_ros.simulate import simulate
 
     settings, _ = load_settings(scenario, None, {"scenario.duration": 1.0})
     simulate(settings, tmp_path / "bag", show_progress=False)
@@ -337,8 +337,8 @@ def test_export_grows_columns_for_longer_sequences(tmp_path: Path) -> None:
 
 
 def _simulated(path: Path, scenario: str = "eight_disturbed", duration: float = 1.0) -> Path:
+    from ddmr_formation_ros.jobs.simulate import simulate
     from ddmr_formation_ros.settings import load_settings
-    from ddmr_formation_ros.simulate import simulate
 
     settings, _ = load_settings(scenario, None, {"scenario.duration": duration})
     simulate(settings, path, show_progress=False)
@@ -462,8 +462,8 @@ def test_tidy_file_names_of_nested_namespaces(tmp_path: Path) -> None:
             gt = bag.add_topic(f"/{robot}/ground_truth", ODOM)
             ref = bag.add_topic(f"/{robot}/reference", REF)
             for k in range(3):
-                bag.write(gt, k * MS, wire.encode_odometry(k * MS, "base_link", pose(k)))
-                bag.write(ref, k * MS, wire.encode_reference(k * MS, robot, slot(k)))
+                bag.write(gt, k * MS, messages.encode_odometry(k * MS, "base_link", pose(k)))
+                bag.write(ref, k * MS, messages.encode_reference(k * MS, robot, slot(k)))
     result = export_tidy(tmp_path / "b", tmp_path / "tidy", show_progress=False, parquet=False)
     assert result.files == {"..": ["...csv"], "team/a": ["team__a.csv"],
                             "team__a": ["team__a_2.csv"]}

@@ -231,8 +231,8 @@ def test_read_run_refuses_a_bag_holding_fewer_messages_than_its_metadata(tmp_pat
 
 
 def test_read_run_keeps_slot_velocity_twist_and_custom_data(tmp_path: Path) -> None:
+    from ddmr_formation_ros.jobs.simulate import simulate
     from ddmr_formation_ros.settings import load_settings
-    from ddmr_formation_ros.simulate import simulate
 
     settings, _ = load_settings("five_wedge", None, {"scenario.duration": 0.2})
     run = read_run(simulate(settings, tmp_path / "bag", show_progress=False))

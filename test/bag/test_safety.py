@@ -23,9 +23,9 @@ from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.reader import open_bag
 from ddmr_formation_ros.bag.reindex import reindex
 from ddmr_formation_ros.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from ddmr_formation_ros.jobs.simulate import simulate
 from ddmr_formation_ros.protocol import TF_AVAILABLE
 from ddmr_formation_ros.settings import load_settings
-from ddmr_formation_ros.simulate import simulate
 
 DURATION = 6.0
 STEPS = round(DURATION / 0.01) + 1

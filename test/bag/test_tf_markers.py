@@ -11,20 +11,20 @@ from rosbags.typesys import Stores, get_typestore
 from visualization_msgs.msg import MarkerArray
 
 from ddmr_formation_ros import conversions as conv
-from ddmr_formation_ros import protocol, wire
+from ddmr_formation_ros import messages, protocol
 from ddmr_formation_ros.core.types import Pose2D
 from ddmr_formation_ros.settings import load_settings
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 TRANSFORMS = [
-    wire.FrameTransform(12_000_000_005, "world", "robot1/base_link", 1.5, -2.0, 0.0, 0.7),
-    wire.FrameTransform(12_000_000_005, "world", "robot2/base_link", -0.25, 3.0, 0.0, -3.1),
-    wire.FrameTransform(3, "robot1/base_link", "robot1/left_wheel", 0.0, 0.1, 0.025, 0.0),
+    messages.FrameTransform(12_000_000_005, "world", "robot1/base_link", 1.5, -2.0, 0.0, 0.7),
+    messages.FrameTransform(12_000_000_005, "world", "robot2/base_link", -0.25, 3.0, 0.0, -3.1),
+    messages.FrameTransform(3, "robot1/base_link", "robot1/left_wheel", 0.0, 0.1, 0.025, 0.0),
 ]
 
 
 def test_tf_decodes_as_written_in_rosbags_and_back() -> None:
-    data = wire.encode_tf(TRANSFORMS)
+    data = messages.encode_tf(TRANSFORMS)
     msg = STORE.deserialize_cdr(data, protocol.TF_MESSAGE)
     assert len(msg.transforms) == len(TRANSFORMS)
     for got, want in zip(msg.transforms, TRANSFORMS, strict=True):
@@ -37,7 +37,7 @@ def test_tf_decodes_as_written_in_rosbags_and_back() -> None:
     # The same bytes as rosbags' own serializer (padding zero, length a multiple of 4).
     back = bytes(STORE.serialize_cdr(msg, protocol.TF_MESSAGE))
     assert back + b"\0" * (-len(back) % 4) == data
-    decoded = wire.decode_tf(data)
+    decoded = messages.decode_tf(data)
     assert [(t.stamp, t.parent, t.child, t.x, t.y, t.z) for t in decoded] == [
         (t.stamp, t.parent, t.child, t.x, t.y, t.z) for t in TRANSFORMS]
     assert [t.yaw for t in decoded] == pytest.approx([t.yaw for t in TRANSFORMS], abs=1e-15)
@@ -45,18 +45,19 @@ def test_tf_decodes_as_written_in_rosbags_and_back() -> None:
 
 def test_tf_decodes_in_rclpy() -> None:
     tf2_msgs = pytest.importorskip("tf2_msgs.msg")
-    msg = deserialize_message(wire.encode_tf(TRANSFORMS), tf2_msgs.TFMessage)
+    msg = deserialize_message(messages.encode_tf(TRANSFORMS), tf2_msgs.TFMessage)
     assert [m.child_frame_id for m in msg.transforms] == [t.child for t in TRANSFORMS]
-    for got, want in zip(msg.transforms, wire.decode_tf(wire.encode_tf(TRANSFORMS)), strict=True):
+    decoded = messages.decode_tf(messages.encode_tf(TRANSFORMS))
+    for got, want in zip(msg.transforms, decoded, strict=True):
         assert got.transform.translation.x == want.x and got.header.frame_id == want.parent
 
 
 def test_decode_tf_names_a_bad_field() -> None:
-    bad = wire.encode_tf([TRANSFORMS[0]._replace(x=math.nan)])
-    with pytest.raises(wire.WireError, match=r"transforms\[0\]\.transform\.translation\.x"):
-        wire.decode_tf(bad)
-    with pytest.raises(wire.WireError, match="truncated"):
-        wire.decode_tf(wire.encode_tf(TRANSFORMS)[:40])
+    bad = messages.encode_tf([TRANSFORMS[0]._replace(x=math.nan)])
+    with pytest.raises(messages.WireError, match=r"transforms\[0\]\.transform\.translation\.x"):
+        messages.decode_tf(bad)
+    with pytest.raises(messages.WireError, match="truncated"):
+        messages.decode_tf(messages.encode_tf(TRANSFORMS)[:40])
 
 
 def _circle():

@@ -10,7 +10,7 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 
-from ddmr_formation_ros import protocol, wire
+from ddmr_formation_ros import messages, protocol
 from ddmr_formation_ros.core.metrics import wrap_angle as wrap_array
 from ddmr_formation_ros.core.types import Pose2D, SlotReference, wrap_angle
 from ddmr_formation_ros.settings import load_settings
@@ -25,7 +25,7 @@ STORE = get_typestore(Stores.ROS2_JAZZY)
 ])
 def test_vector3_stamped_decodes_in_rclpy_and_rosbags(stamp: int, frame: str,
                                                       xyz: tuple[float, float, float]) -> None:
-    data = wire.encode_vector3_stamped(stamp, *xyz, frame=frame)
+    data = messages.encode_vector3_stamped(stamp, *xyz, frame=frame)
     assert len(data) % 4 == 0
     msg = deserialize_message(data, Vector3Stamped)
     assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp

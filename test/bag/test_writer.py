@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_typestore
 from visualization_msgs.msg import MarkerArray
 
 from ddmr_formation_ros import conversions as conv
-from ddmr_formation_ros import wire
+from ddmr_formation_ros import messages
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.writer import BagWriter, qos_yaml
 from ddmr_formation_ros.core.types import Pose2D, SlotReference, WheelState
@@ -61,11 +61,12 @@ def sample_messages(k: int) -> list[tuple[str, str, Any]]:
         (
             "/formation/markers",
             "visualization_msgs/msg/MarkerArray",
-            deserialize_message(wire.encode_marker_array([
-                wire.MarkerSpec(ns, "world", "robot1", 5, 4, (0, 0, 0, 0, 0, 0, 1), (0.02, 0, 0),
-                                (0.1, 0.8, 0.2, 0.9), ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))),
-                wire.MarkerSpec(ns, "world", "robot1", 4, 9, (1, 2, 0.3, 0, 0, 0, 1), (0, 0, 0.1),
-                                (1.0, 1.0, 1.0, 1.0), text="robot1"),
+            deserialize_message(messages.encode_marker_array([
+                messages.MarkerSpec(ns, "world", "robot1", 5, 4, (0, 0, 0, 0, 0, 0, 1),
+                                    (0.02, 0, 0), (0.1, 0.8, 0.2, 0.9),
+                                    ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))),
+                messages.MarkerSpec(ns, "world", "robot1", 4, 9, (1, 2, 0.3, 0, 0, 0, 1),
+                                    (0, 0, 0.1), (1.0, 1.0, 1.0, 1.0), text="robot1"),
             ]), MarkerArray),
         ),
     ]

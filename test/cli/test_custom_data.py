@@ -16,7 +16,7 @@ import yaml
 
 from ddmr_formation_ros import provenance
 from ddmr_formation_ros.bag.reader import open_bag
-from ddmr_formation_ros.plot import load_plot_data
+from ddmr_formation_ros.jobs.plot import load_plot_data
 from ddmr_formation_ros.settings import load_settings
 
 REPO = Path(__file__).resolve().parents[2]

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from support import run_ok
 
-from ddmr_formation_ros import protocol, wire
+from ddmr_formation_ros import messages, protocol
 from ddmr_formation_ros.analysis import metrics_from_bag
 from ddmr_formation_ros.bag.reader import open_bag, read_run
 from ddmr_formation_ros.bag.writer import BagWriter
@@ -41,8 +41,8 @@ def copy_bag(src: Path, dst: Path, keep_velocity: bool = True, skip: str | None 
                    if skip is None or not t.endswith(skip)}
         for topic, _, log_time, raw in bag.raw_messages(handles):
             if not keep_velocity and topic.endswith("/" + protocol.TORQUE_CMD):
-                stamp, tau = wire.decode_torque_command(raw)
-                raw = wire.encode_torque_command(stamp, *tau)
+                stamp, tau = messages.decode_torque_command(raw)
+                raw = messages.encode_torque_command(stamp, *tau)
             out.write(handles[topic], log_time, raw)
 
 
@@ -65,7 +65,7 @@ def core_figures() -> dict[str, dict[str, float]]:
                                             settings.scenario.marker_period)
     rows: dict[str, list[list[float]]] = {r: [] for r in settings.robots}
     t = []
-    for step in settings.stepper(link=wire.WireLink()):
+    for step in settings.stepper(link=messages.WireLink()):
         t.append(clock.stamp(step.k) * 1e-9)
         for name, sample, ref, cmd in zip(settings.robots, step.robots, step.references,
                                           step.commands, strict=True):
@@ -139,7 +139,7 @@ def test_bag_without_eta_d_gives_nan_and_no_crash(bags: dict[str, Path]) -> None
 
 
 def test_plot_draws_wheel_speeds_against_eta_d(bags: dict[str, Path], tmp_path: Path) -> None:
-    from ddmr_formation_ros.plot import figure_wheel_speeds, load_plot_data, split_run
+    from ddmr_formation_ros.jobs.plot import figure_wheel_speeds, load_plot_data, split_run
 
     for kind, reference in (("new", "η_d"), ("old", "slot ideal")):
         data = load_plot_data(bags[kind])

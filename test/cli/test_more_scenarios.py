@@ -5,7 +5,7 @@ describes; its slots, sampled over the whole run, stay apart (robots of half-axl
 keep moving forward (every slot's speed > 0, so a slot's heading is always defined); a 1 s
 ``simulate`` of each (all started at once in a module fixture) writes every robot's topics
 with finite, small tracking and edge-length errors. ``bench --robots`` builds its n-robot
-teams with :func:`~ddmr_formation_ros.bench.scaling_overrides`, checked here too.
+teams with :func:`~ddmr_formation_ros.jobs.bench.scaling_overrides`, checked here too.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import pytest
 
 from ddmr_formation_ros import protocol
 from ddmr_formation_ros.bag.reader import open_bag
-from ddmr_formation_ros.bench import scaling_overrides
 from ddmr_formation_ros.core.trajectory import Lemniscate, Lissajous
+from ddmr_formation_ros.jobs.bench import scaling_overrides
 from ddmr_formation_ros.settings import Settings, load_settings
 
 CLI = str(Path(sys.executable).with_name("ddmr-formation"))

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from ddmr_formation_ros import wire
+from ddmr_formation_ros import messages
 from ddmr_formation_ros.bag.writer import BagWriter
 from ddmr_formation_ros.core.types import Pose2D, SlotReference, WheelState
 
@@ -97,7 +97,7 @@ def test_plot_of_a_single_mcap_file_into_a_new_nested_directory(
 
 
 def test_outline_follows_the_formations_slot_order() -> None:
-    from ddmr_formation_ros.plot import _slot_chains, snapshot_times
+    from ddmr_formation_ros.jobs.plot import _slot_chains, snapshot_times
 
     assert _slot_chains("wedge", 5) == [[3, 1, 0, 2, 4]]  # the V, open
     assert _slot_chains("triangle", 3) == [[1, 0, 2, 1]]
@@ -138,16 +138,16 @@ def _write_realtime_like_bag(path: Path, robots: int = 4, steps: int = 300) -> N
                                     0.0, 0.0, 0.0)
                 speeds = ((v + b * w) / r_wheel, (v - b * w) / r_wheel)
                 wheels = WheelState(0.0, 0.0, *speeds, 0.01, 0.01)
-                messages = (
-                    ("ground_truth", stamp, wire.encode_odometry(stamp, f"{name}/base_link",
-                                                                 pose)),
-                    ("joint_states", stamp, wire.encode_joint_state(stamp, wheels)),
+                step = (
+                    ("ground_truth", stamp, messages.encode_odometry(stamp, f"{name}/base_link",
+                                                                     pose)),
+                    ("joint_states", stamp, messages.encode_joint_state(stamp, wheels)),
                     ("reference", stamp + 3_000_000,
-                     wire.encode_reference(stamp + 3_000_000, name, ref)),
+                     messages.encode_reference(stamp + 3_000_000, name, ref)),
                     ("wheel_torque_cmd", stamp + 4_000_000,
-                     wire.encode_torque_command(stamp + 4_000_000, 0.01 + err, 0.01 - err)),
+                     messages.encode_torque_command(stamp + 4_000_000, 0.01 + err, 0.01 - err)),
                 )
-                for topic, log_time, raw in messages:
+                for topic, log_time, raw in step:
                     bag.write(handles[name, topic], log_time, raw)
 
 
@@ -164,7 +164,7 @@ def _write_bag_without_robots(path: Path) -> None:
     with BagWriter(path) as bag:
         clock = bag.add_topic("/clock", "rosgraph_msgs/msg/Clock")
         for k in range(10):
-            bag.write(clock, k * 10_000_000, wire.encode_clock(k * 10_000_000))
+            bag.write(clock, k * 10_000_000, messages.encode_clock(k * 10_000_000))
 
 
 @pytest.mark.parametrize("case", ["text-file", "no-robots", "missing", "out-is-a-file"])
@@ -247,6 +247,6 @@ def test_plot_bad_format_gives_plots_usage(short_bag: Path, tmp_path: Path) -> N
 
 def test_the_cli_formats_are_the_plot_modules() -> None:
     from ddmr_formation_ros.cli.plot import FORMATS as CLI_FORMATS
-    from ddmr_formation_ros.plot import FORMATS as PLOT_FORMATS
+    from ddmr_formation_ros.jobs.plot import FORMATS as PLOT_FORMATS
 
     assert CLI_FORMATS == PLOT_FORMATS

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from ddmr_formation_ros.jobs.reproduce import MARKER, ReproduceError, check_out, normalize_png
 from ddmr_formation_ros.provenance import read_custom_data
-from ddmr_formation_ros.reproduce import MARKER, ReproduceError, check_out, normalize_png
 
 CLI = str(Path(sys.executable).with_name("ddmr-formation"))
 SCENARIOS = ("circle", "eight_disturbed")

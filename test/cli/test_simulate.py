@@ -24,7 +24,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from ddmr_formation_ros import protocol, wire
+from ddmr_formation_ros import messages, protocol
 from ddmr_formation_ros.core.metrics import EFFORT_COLUMNS, format_value
 
 CLI = str(Path(sys.executable).with_name("ddmr-formation"))
@@ -342,8 +342,8 @@ def test_noise_changes_odom_but_not_ground_truth_stamps(runs: dict[str, Run]) ->
     (pose and twist: the odom's covariances are its own, the ground truth's zero)."""
     for scenario, noisy in (("circle", False), ("circle_disturbed", True)):
         msgs = read_raw(runs[scenario].bag)
-        gt = [wire.decode_odometry(m[2]) for m in msgs if m[0] == "/robot2/ground_truth"]
-        odom = [wire.decode_odometry(m[2]) for m in msgs if m[0] == "/robot2/odom"]
+        gt = [messages.decode_odometry(m[2]) for m in msgs if m[0] == "/robot2/ground_truth"]
+        odom = [messages.decode_odometry(m[2]) for m in msgs if m[0] == "/robot2/odom"]
         assert len(gt) == len(odom) == STEPS + 1
         differ = sum(g != o for g, o in zip(gt, odom, strict=True))
         assert (differ > STEPS // 2) if noisy else (differ == 0), (scenario, differ)

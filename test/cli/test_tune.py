@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ddmr_formation_ros import tuning
+from ddmr_formation_ros.jobs import tuning
 
 
 def test_one_point_study_writes_the_table_and_the_figure(tmp_path: Path) -> None:

@@ -19,8 +19,8 @@ import pytest
 
 from ddmr_formation_ros.core.control import ControllerGains
 from ddmr_formation_ros.core.metrics import SETTLED_AFTER, RobotMetrics, robot_metrics
+from ddmr_formation_ros.jobs.tuning import closed_loop, team_metrics
 from ddmr_formation_ros.settings import SPECS, load_settings
-from ddmr_formation_ros.tuning import closed_loop, team_metrics
 
 UNDISTURBED_TARGET = 4.5e-10  # m^2
 DISTURBED_TARGET = 1e-6  # m^2
@@ -167,7 +167,7 @@ def test_closed_loop_equals_simulate(scenario: str, tmp_path) -> None:
     """The study's and the sweep's runs are simulate's (and so the graph's), leader-follower
     mode included: the same per-robot metrics to the last bit."""
     from ddmr_formation_ros.analysis import metrics_from_bag
-    from ddmr_formation_ros.simulate import simulate
+    from ddmr_formation_ros.jobs.simulate import simulate
 
     settings, _ = load_settings(scenario, overrides={"scenario.duration": 3.0})
     ours = team_metrics(settings)

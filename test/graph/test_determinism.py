@@ -19,7 +19,7 @@ from domain_coordinator import domain_id
 from support import CLI, REPO, kill_all, payloads, run_cli, unique_config, wait_gone
 
 from ddmr_formation_ros import protocol
-from ddmr_formation_ros.bench import expected_messages
+from ddmr_formation_ros.jobs.bench import expected_messages
 from ddmr_formation_ros.settings import load_settings
 
 pytestmark = pytest.mark.slow

@@ -34,7 +34,7 @@ from sensor_msgs.msg import JointState
 from support import REPO, kill_all, unique_config, wait_gone
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from ddmr_formation_ros import protocol, wire
+from ddmr_formation_ros import messages, protocol
 from ddmr_formation_ros.conversions import base_link
 from ddmr_formation_ros.core.types import SlotReference
 from ddmr_formation_ros.settings import load_settings
@@ -120,7 +120,7 @@ class Harness:
         """Keep every message of ``topic`` by its stamp."""
         box = self.inbox.setdefault(topic, {})
         self.node.create_subscription(
-            cls, topic, lambda data: box.setdefault(wire.read_stamp(data), []).append(data),
+            cls, topic, lambda data: box.setdefault(messages.read_stamp(data), []).append(data),
             QOS, raw=True,
         )
 
@@ -171,7 +171,7 @@ class Harness:
 
 
 def all_finite_commands(box: dict[int, list[bytes]]) -> bool:
-    return all(all(map(math.isfinite, wire.decode_torque_command(d)[1]))
+    return all(all(map(math.isfinite, messages.decode_torque_command(d)[1]))
                for msgs in box.values() for d in msgs)
 
 
@@ -185,7 +185,7 @@ def test_plant_rejects_bad_commands_and_integrates_only_good_ones(tmp_path):
             h.listen(f"/robot1/{name}", cls)
         cmd = h.publisher(topic, JointState)
         h.matched(cmd)
-        core = iter(h.settings.stepper(link=wire.WireLink()))
+        core = iter(h.settings.stepper(link=messages.WireLink()))
         right, left = "right_wheel_joint", "left_wheel_joint"
 
         def bad_for(k: int, stamp: int) -> list:
@@ -217,7 +217,7 @@ def test_plant_rejects_bad_commands_and_integrates_only_good_ones(tmp_path):
             assert all(max(box) == stamp for box in h.inbox.values()), "integrated a bad one"
             cmd.publish(protocol.controller_message(stamp, step.commands[0])[1])
             if step.k == 3:  # a second command for step 3: it must not count
-                cmd.publish(wire.encode_torque_command(stamp, 5.0, 5.0))
+                cmd.publish(messages.encode_torque_command(stamp, 5.0, 5.0))
         # Step 4: the plant's state is the core's (the duplicate of step 3 was not used).
         step = next(core)
         stamp = step.k * h.period_ns
@@ -259,12 +259,12 @@ def test_controller_rejects_bad_inputs_and_never_publishes_a_nan(tmp_path):
                      "no command publisher")
         joint = base_link("robot1")
         right, left = "right_wheel_joint", "left_wheel_joint"
-        core = iter(h.settings.stepper(link=wire.WireLink()))
+        core = iter(h.settings.stepper(link=messages.WireLink()))
 
         def inputs(step, stamp: int) -> dict[str, bytes]:
             sample = dict(protocol.plant_messages(stamp, "robot1", step.robots[0], h.covariance))
             return {"odom": sample["odom"], "joint_states": sample["joint_states"],
-                    "reference": wire.encode_reference(stamp, joint, step.references[0])}
+                    "reference": messages.encode_reference(stamp, joint, step.references[0])}
 
         def bad_for(k: int, stamp: int, good: dict[str, bytes]) -> list[tuple[str, object]]:
             t = h.period_ns
@@ -274,7 +274,7 @@ def test_controller_rejects_bad_inputs_and_never_publishes_a_nan(tmp_path):
                       ("odom", odom_msg(stamp, 0.0, 0.0, (0, 0, 0, 2))),
                       ("joint_states", joint_msg(stamp, [right, "x"], [0, 0], (0, 0), (0, 0))),
                       ("joint_states", joint_msg(stamp, [right, left], [0, 0], (0, 0), (0,)))],
-                1: [("reference", wire.encode_reference(stamp, joint, SlotReference(
+                1: [("reference", messages.encode_reference(stamp, joint, SlotReference(
                         0.0, 0.0, 0.0, INF, 0.0, 0.0, 0.0, 0.0, 0.0))),
                     ("reference", reference_msg(stamp, joint, points=2, transforms=1)),
                     ("reference", reference_msg(stamp, joint, points=1, transforms=2)),
@@ -343,7 +343,7 @@ def test_planner_rejects_bad_ground_truth_and_times_out_naming_it(tmp_path):
         h.listen("/clock", Clock)
         truth = {r: h.publisher(f"/{r}/ground_truth", Odometry) for r in robots}
         h.matched(*truth.values())
-        core = iter(h.settings.stepper(link=wire.WireLink()))
+        core = iter(h.settings.stepper(link=messages.WireLink()))
         for _ in range(3):
             step = next(core)
             stamp = step.k * h.period_ns
@@ -408,7 +408,7 @@ def test_realtime_plant_holds_the_last_good_command_then_zero_torque(tmp_path):
 
         def efforts() -> list[tuple[float, float]]:
             return [(w.effort_r, w.effort_l) for msgs in box.values() for d in msgs
-                    for w in [wire.decode_joint_state(d)[1]]]
+                    for w in [messages.decode_joint_state(d)[1]]]
 
         def send_for(seconds: float, msg) -> list[tuple[float, float]]:
             box.clear()
@@ -418,7 +418,7 @@ def test_realtime_plant_holds_the_last_good_command_then_zero_torque(tmp_path):
                 h.settle(0.02)
             return efforts()
 
-        good = wire.encode_torque_command(0, 0.02, -0.02)
+        good = messages.encode_torque_command(0, 0.02, -0.02)
         assert (0.02, -0.02) in send_for(1.0, good)
         # NaN commands only: the good one is held (at most 0.3 s), then zero torque.
         bad = send_for(1.5, joint_msg(0, ["right_wheel_joint", "left_wheel_joint"], [NAN, 0.0]))

@@ -18,7 +18,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from support import REPO, kill_all, unique_config, wait_gone
 
-from ddmr_formation_ros import protocol, wire
+from ddmr_formation_ros import messages, protocol
 from ddmr_formation_ros.settings import load_settings
 
 pytestmark = pytest.mark.slow
@@ -28,7 +28,7 @@ def test_plant_node_alone_gives_the_core_numbers(tmp_path):
     cfg = unique_config(tmp_path, "circle_disturbed")
     duration = 0.5
     settings, _ = load_settings(None, cfg, {"scenario.duration": duration})
-    core = settings.stepper(link=wire.WireLink())
+    core = settings.stepper(link=messages.WireLink())
     covariance = protocol.odom_covariance(settings.noise, settings.robot)
     plant = subprocess.Popen(
         [sys.executable, "-m", "ddmr_formation_ros.nodes.plant_node", "--ros-args",
@@ -44,7 +44,7 @@ def test_plant_node_alone_gives_the_core_numbers(tmp_path):
                           ("joint_states", JointState)):
             node.create_subscription(
                 cls, f"/robot1/{name}",
-                lambda data, name=name: inbox[name].__setitem__(wire.read_stamp(data), data),
+                lambda data, name=name: inbox[name].__setitem__(messages.read_stamp(data), data),
                 protocol.LOCKSTEP_QOS, raw=True,
             )
         cmd = node.create_publisher(JointState, "/robot1/wheel_torque_cmd", protocol.LOCKSTEP_QOS)

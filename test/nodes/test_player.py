@@ -30,7 +30,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from support import CLI, REPO, run_cli
 
-from ddmr_formation_ros import protocol, wire
+from ddmr_formation_ros import messages, protocol
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.player import (
     FALLBACK_QOS,
@@ -297,9 +297,9 @@ def test_replay_at_rate_5_records_the_same_bag(source, tmp_path, ros):
     assert "bag's own /clock is played" in done.stderr  # no second /clock
     original, replayed = by_topic(source), by_topic(again)
     assert sorted(replayed) == sorted(original)
-    for topic, messages in original.items():
-        assert len(replayed[topic]) == len(messages), topic
-        assert replayed[topic] == messages, f"{topic}: payloads or log times differ"
+    for topic, recorded in original.items():
+        assert len(replayed[topic]) == len(recorded), topic
+        assert replayed[topic] == recorded, f"{topic}: payloads or log times differ"
     span = BAG_SECONDS / 5  # the bag spans 2 s: about 0.4 s at rate 5
     assert 0.9 * span < played_seconds(done.stdout) < 2.5 * span
 
@@ -308,7 +308,8 @@ def test_rate_5_takes_a_fifth_of_the_bag(source, ros):
     """Timed by the receiver: this test's node is the only subscriber of the played /clock."""
     arrivals: list[tuple[float, int]] = []  # (wall time s, the Clock's stamp ns)
     ros.create_subscription(
-        Clock, "/clock", lambda data: arrivals.append((time.monotonic(), wire.read_stamp(data))),
+        Clock, "/clock",
+        lambda data: arrivals.append((time.monotonic(), messages.read_stamp(data))),
         LOCKSTEP_QOS, raw=True)
     play(str(source), "--rate", "5", "--topics", "/clock")
     stamps = [t for t, _ in by_topic(source)["/clock"]]
@@ -341,10 +342,10 @@ def test_start_offset_and_exclusions(source, tmp_path, ros):
     expected = {topic: [(t, b) for t, b in messages if t >= offset_ns]
                 for topic, messages in original.items()
                 if topic != "/formation/markers" and not topic.startswith("/robot3/")}
-    expected = {topic: messages for topic, messages in expected.items() if messages}  # /tf_static
+    expected = {topic: recorded for topic, recorded in expected.items() if recorded}  # /tf_static
     assert sorted(replayed) == sorted(expected)
-    for topic, messages in expected.items():
-        assert replayed[topic] == messages, topic
+    for topic, recorded in expected.items():
+        assert replayed[topic] == recorded, topic
         assert replayed[topic][0][0] == offset_ns, f"{topic}: first message not the offset's"
 
 

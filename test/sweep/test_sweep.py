@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from ddmr_formation_ros import sweep
+from ddmr_formation_ros.jobs import sweep
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = "eight_disturbed"
@@ -217,7 +217,7 @@ def test_bags_one_per_run_and_the_same_rows(tmp_path: Path) -> None:
 
 
 def test_a_run_without_bags_does_not_import_rclpy(tmp_path: Path) -> None:
-    code = (f"import sys; from pathlib import Path; from ddmr_formation_ros import sweep; "
+    code = (f"import sys; from pathlib import Path; from ddmr_formation_ros.jobs import sweep; "
             f"sweep.execute(sweep.SweepPlan({SCENARIO!r}, (1,), {{}}, 0.2), "
             f"Path({str(tmp_path)!r}), show_progress=False); "
             f"assert 'rclpy' not in sys.modules, 'rclpy imported'")

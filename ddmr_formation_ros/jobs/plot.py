@@ -63,9 +63,10 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-from .bag.errors import BagError
-from .bag.reader import RobotRun, RunData, read_run
-from .progress import StageProgress
+from ..bag.errors import BagError
+from ..bag.reader import RobotRun, RunData, read_run
+from ..progress import StageProgress
+from ..scenarios import paper_name
 
 __all__ = [
     "FIGURES",
@@ -202,7 +203,7 @@ def _stored_length(run: RunData, key: str) -> float | None:
 
 def _default(name: str) -> float:
     """The package's default of parameter ``name`` (settings.PARAMETERS)."""
-    from .settings import PARAMETERS
+    from ..settings import PARAMETERS
 
     return float(next(p.default for p in PARAMETERS if p.name == name))
 
@@ -290,7 +291,7 @@ def robot_labels(run: RunData, names: Sequence[str]) -> dict[str, str]:
     leader = run.leader if run.leader in names else names[0]
     order = _formation_names(run, names) or list(names)
     followers = [n for n in order if n != leader]
-    return {leader: "R_L", followers[0]: "R_F1", followers[1]: "R_F2"}
+    return {n: paper_name(i) for i, n in enumerate([leader, *followers])}
 
 
 def _angular(points: FloatArray) -> list[int]:

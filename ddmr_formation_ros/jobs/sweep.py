@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from .core.metrics import Metrics, _finite_or_null, edge_metrics
-from .progress import RunProgress
-from .settings import DOUBLES, SPECS, STRINGS, load_settings
+from ..core.metrics import Metrics, _finite_or_null, edge_metrics
+from ..progress import RunProgress
+from ..settings import DOUBLES, SPECS, STRINGS, load_settings
 
 SEED = "noise.seed"
 DURATION = "scenario.duration"

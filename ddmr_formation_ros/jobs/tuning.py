@@ -18,7 +18,7 @@ DIR/tuning.png (disturbed MSE against torque-change RMS, the trade-off, with the
 sets marked); docs/tuning.md is made from them.
 
 What a sweep covers: the eight_disturbed columns are figures of ``ddmr-formation sweep``
-(:mod:`ddmr_formation_ros.sweep`, which runs :func:`closed_loop` per seed and grid point), so
+(:mod:`ddmr_formation_ros.jobs.sweep`, which runs :func:`closed_loop` per seed and grid point), so
 ``sweep --scenario eight_disturbed --duration 30 --grid controller.outer_gain=K1,K2 --grid
 controller.kp=... --grid controller.kd=... --grid estimator.type=ekf,none --seeds N`` gives
 them per robot over N seeds (a scalar outer gain K is broadcast to [K, K]; seed 1 is this
@@ -40,13 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.control import ControllerGains
-from .core.metrics import RobotMetrics, robot_metrics
-from .core.robot import wheel_speeds
-from .core.stepper import RobotUnit, TeamStepper
-from .progress import Progress
-from .settings import Settings, load_settings
-from .wire import WireError, WireLink
+from ..core.control import ControllerGains
+from ..core.metrics import RobotMetrics, robot_metrics
+from ..core.robot import wheel_speeds
+from ..core.stepper import RobotUnit, TeamStepper
+from ..messages import WireError, WireLink
+from ..progress import Progress
+from ..settings import Settings, load_settings
 
 FULL_SAMPLES = {"circle": 18851, "eight": 12571}
 """Samples of the full circle (188.5 s) and eight (125.7 s) at 0.01 s."""

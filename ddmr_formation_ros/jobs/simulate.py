@@ -13,10 +13,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from . import protocol, provenance, wire
-from .bag.writer import BagWriter, qos_yaml
-from .progress import Progress
-from .settings import Settings
+from .. import messages, protocol, provenance
+from ..bag.writer import BagWriter, qos_yaml
+from ..progress import Progress
+from ..settings import Settings
 
 
 def simulate(
@@ -39,7 +39,7 @@ def simulate(
     """
     robots = settings.robots
     clock = protocol.StepClock.of(settings.scenario)
-    link = wire.WireLink()
+    link = messages.WireLink()
     stepper = settings.stepper(link=link)
     planner = protocol.PlannerMessages(settings)
     covariance = protocol.odom_covariance(settings.noise, settings.robot)
@@ -89,12 +89,12 @@ class _CallableModule(types.ModuleType):
 
     The package's ``simulate`` (``ddmr_formation_ros.simulate("circle", duration=5)``) and
     this module share a name: once the module is imported it is the package's attribute, so
-    calling it runs the API, and ``ddmr_formation_ros.simulate.simulate`` stays the bag writer.
+    calling it runs the API, and ``ddmr_formation_ros.jobs.simulate.simulate`` stays the bag writer.
     """
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         """Run :func:`ddmr_formation_ros.api.simulate` with these arguments."""
-        from .api import simulate as run
+        from ..api import simulate as run
 
         return run(*args, **kwargs)
 

@@ -21,9 +21,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from . import protocol
-from .bag.reader import open_bag
-from .settings import Settings, load_settings
+from .. import protocol
+from ..bag.reader import open_bag
+from ..settings import Settings, load_settings
 from .simulate import simulate
 
 
@@ -49,7 +49,7 @@ def _offline_simulate(settings: Settings, tmp: Path, i: int) -> float:
 
 def _graph(settings: Settings, params_file: Path, overrides: dict, tmp: Path, name: str,
            composed: bool) -> tuple[float, int]:
-    from .launcher.launch import launch
+    from ..launcher.launch import launch
 
     bag = tmp / name
     result = launch(settings, params_file, overrides, bag, show_progress=False,
@@ -68,7 +68,7 @@ _CATEGORIES = (
      or "_imp." in n or "importlib" in f or "declare_parameter" in n),
     ("compute (core numerics)", lambda f, n: "/ddmr_formation_ros/core/" in f),
     ("messages (wire encode/decode, bag write)",
-     lambda f, n: any(k in f for k in ("/wire.py", "/protocol.py", "/conversions.py", "/bag/"))),
+     lambda f, n: any(k in f for k in ("/messages/", "/protocol.py", "/conversions.py", "/bag/"))),
     ("transport (publish, take)", lambda f, n: n in ("publish_raw", "take_message") or
      ("publish" in n and "rclpy" in f)),
     ("executor and DDS threads (spin_once, waiting sets, callbacks' glue)",
@@ -81,7 +81,7 @@ def profile_graph(settings: Settings, params_file: Path, overrides: dict, compos
     import os
     import pstats
 
-    from .launcher.launch import launch
+    from ..launcher.launch import launch
 
     with tempfile.TemporaryDirectory(prefix="ddmr-profile-") as tmpdir:
         tmp = Path(tmpdir)

@@ -1,9 +1,9 @@
 """The sweep benchmark: ``ddmr-formation sweep`` runs per minute with 1 and 2 workers, and the
 overhead per run against the run itself.
 
-``python -m ddmr_formation_ros.sweep_bench [--runs N] [--duration S] [--workers 1,2]`` runs the
+``python -m ddmr_formation_ros.jobs.sweep_bench [--runs N] [--duration S] [--workers 1,2]`` runs the
 same Monte Carlo sweep (seeds 1..N of eight_disturbed, S s each) three ways: in this process,
-one run after the other (the run itself: :func:`ddmr_formation_ros.sweep.run_one` and writing
+one run after the other (the run itself: :func:`ddmr_formation_ros.jobs.sweep.run_one` and writing
 its part), then as the ``ddmr-formation sweep`` command with each worker count, end to end (a
 new LocalCluster, the runs, runs.csv, summary.json and the figures). The overhead per run is
 the command's worker-seconds per run (wall x workers / runs) less the in-process run time;

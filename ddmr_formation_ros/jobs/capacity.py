@@ -50,10 +50,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import protocol as proto
-from . import wire
+from .. import messages
+from .. import protocol as proto
+from ..settings import load_settings
 from .bench import scaling_overrides
-from .settings import load_settings
 
 P99_LIMIT = 1.5
 """Without a floor: the 99th percentile of an interval must stay under this many periods."""
@@ -90,7 +90,7 @@ class _Probe:
             )
         self.node.create_subscription(  # the planner's ticks: one robot's reference stamps
             MultiDOFJointTrajectory, proto.robot_topic(robots[0], proto.REFERENCE),
-            lambda data: self.ticks.append(wire.read_stamp(data)), qos, raw=True,
+            lambda data: self.ticks.append(messages.read_stamp(data)), qos, raw=True,
         )
         self.executor = EventsExecutor()
         self.executor.add_node(self.node)
@@ -101,7 +101,7 @@ class _Probe:
 
     def _on_command(self, robot: str, data: bytes) -> None:
         arrival = time.time_ns()
-        stamp, (tau_r, tau_l) = wire.decode_torque_command(data)
+        stamp, (tau_r, tau_l) = messages.decode_torque_command(data)
         self.received[robot].append((stamp, arrival, tau_r == 0.0 and tau_l == 0.0))
 
     def _spin(self) -> None:
@@ -350,7 +350,7 @@ def analyse_bag(result: RunResult, bag: Path, robots: Sequence[str],
                 received: dict[str, list[tuple[int, int, bool]]], window: tuple[int, int]) -> None:
     """From the bag: every plant's ticks (ground_truth stamps), the command intervals at the
     recorder (log times) and the commands the probe got but the recorder lost."""
-    from .bag.reader import open_bag
+    from ..bag.reader import open_bag
 
     t0, t1 = window
     truth = {proto.robot_topic(r, proto.GROUND_TRUTH): r for r in robots}
@@ -360,7 +360,7 @@ def analyse_bag(result: RunResult, bag: Path, robots: Sequence[str],
     logged: dict[str, list[int]] = {r: [] for r in robots}
     with open_bag(bag) as b:
         for topic, _, log_time, raw in b.raw_messages([*truth, *torque]):
-            stamp = wire.read_stamp(bytes(raw))
+            stamp = messages.read_stamp(bytes(raw))
             if not t0 <= stamp <= t1:
                 continue
             if topic in truth:
@@ -389,9 +389,9 @@ def run_once(scenario: str, n: int, duration: float, recorder: bool, composed: b
              tmp: Path, viewer: bool = False) -> RunResult:
     """One real-time run of n robots (with or without the recorder, the watched view),
     measured."""
-    from .launcher.launch import launch
-    from .view.layout import formation_layout, layout_topics
-    from .view.watch import Watcher
+    from ..launcher.launch import launch
+    from ..view.layout import formation_layout, layout_topics
+    from ..view.watch import Watcher
 
     overrides = {**scaling_overrides(n, duration), "scenario.time_mode": "realtime"}
     settings, shipped = load_settings(scenario, None, overrides)
@@ -546,8 +546,8 @@ def run_capacity(args: argparse.Namespace) -> int:
     """``bench --realtime-capacity``: run every N with and without the recorder, report."""
     import rclpy
 
-    from .launcher.launch import ros_environment
-    from .ros_env import apply_ros_defaults
+    from ..launcher.launch import ros_environment
+    from ..ros_env import apply_ros_defaults
 
     counts = sorted({int(c) for c in str(args.robots or "3,5,10,15,20").split(",") if c.strip()})
     if not counts or counts[0] < 1:
