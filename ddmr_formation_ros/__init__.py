@@ -13,14 +13,12 @@ from typing import Any
 
 __all__ = ["Robot", "Run", "__version__", "load", "simulate"]
 
-_API = ("Robot", "Run", "load")
+_API = ("Robot", "Run", "load", "simulate")
 
 
 def __getattr__(name: str) -> Any:
     """The API's names, imported when first asked for (the CLI imports this package and must
     start fast)."""
-    if name == "simulate":  # the module of that name, callable as api.simulate
-        return importlib.import_module(f"{__name__}.simulate")
     if name in _API:
         return getattr(importlib.import_module(f"{__name__}.api"), name)
     if name == "__version__":

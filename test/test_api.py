@@ -85,10 +85,10 @@ def test_bad_input_is_one_parameter_error() -> None:
         d.simulate("circle", duration=0.1, overrides={"controller.nope": 1})
 
 
-def test_the_module_and_the_function_share_the_name() -> None:
-    from ddmr_formation_ros.jobs.simulate import simulate as write_bag  # the bag writer
+def test_the_package_faces_the_api() -> None:
+    from ddmr_formation_ros import api
 
-    assert callable(d.simulate) and callable(write_bag)
+    assert d.simulate is api.simulate and d.load is api.load
     assert isinstance(d.__version__, str) and d.__version__ != "unknown"
 
 

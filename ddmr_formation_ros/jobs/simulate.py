@@ -8,7 +8,6 @@ log time = sim time.
 from __future__ import annotations
 
 import sys
-import types
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -82,21 +81,3 @@ def simulate(
         finally:
             progress.done()
     return bag.path
-
-
-class _CallableModule(types.ModuleType):
-    """This module, callable as the Python API's :func:`ddmr_formation_ros.api.simulate`.
-
-    The package's ``simulate`` (``ddmr_formation_ros.simulate("circle", duration=5)``) and
-    this module share a name: once the module is imported it is the package's attribute, so
-    calling it runs the API, and ``ddmr_formation_ros.jobs.simulate.simulate`` stays the bag writer.
-    """
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        """Run :func:`ddmr_formation_ros.api.simulate` with these arguments."""
-        from ..api import simulate as run
-
-        return run(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

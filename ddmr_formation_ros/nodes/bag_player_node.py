@@ -44,6 +44,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
+from .. import messages
 from ..bag.errors import BagError
 from ..bag.player import (
     CLOCK_TOPIC,
@@ -217,8 +218,8 @@ class BagPlayerNode(Node):
         if self.clock.paused:
             hint = "press space or call" if keyboard.active else "call"
             _say(f"paused: {hint} {self.get_fully_qualified_name()}/resume to start")
-        messages = self._messages()
-        pending = next(messages, None)
+        upcoming = self._messages()
+        pending = next(upcoming, None)
         period = 1.0 / plan.clock_hz if plan.clock_hz > 0 else 0.0
         next_tick = time.monotonic()
         last_spin = time.monotonic()
@@ -234,15 +235,15 @@ class BagPlayerNode(Node):
                 last_wall = time.monotonic()
                 if first_wall is None:
                     first_wall = last_wall
-                pending = next(messages, None)
+                pending = next(upcoming, None)
                 if last_wall - last_spin > _SPIN_EVERY:
                     break
             if pending is None:
                 if not options.loop:
                     break
                 self.loops += 1
-                messages = self._messages()
-                pending = next(messages, None)
+                upcoming = self._messages()
+                pending = next(upcoming, None)
                 self.clock.seek(plan.start_ns, time.monotonic())
                 continue
             if self._clock_pub is not None and now >= next_tick:

@@ -339,8 +339,8 @@ def test_start_offset_and_exclusions(source, tmp_path, ros):
              "--exclude-topics", "/formation/markers", "--exclude-regex", "^/robot3/")
     original, replayed = by_topic(source), by_topic(again)
     offset_ns = 1_250_000_000
-    expected = {topic: [(t, b) for t, b in messages if t >= offset_ns]
-                for topic, messages in original.items()
+    expected = {topic: [(t, b) for t, b in recorded if t >= offset_ns]
+                for topic, recorded in original.items()
                 if topic != "/formation/markers" and not topic.startswith("/robot3/")}
     expected = {topic: recorded for topic, recorded in expected.items() if recorded}  # /tf_static
     assert sorted(replayed) == sorted(expected)
