@@ -8,8 +8,10 @@ schema, the same definition text the bag writer stores (:func:`bag.writer.messag
 
 Lazy, as foxglove_bridge: a topic is advertised as soon as it is seen, but subscribed in ROS
 only while a client subscribes to its channel (the SDK's ``on_subscribe`` / ``on_unsubscribe``,
-handed to the executor's thread through a guard condition), so a view nobody watches costs the
-graph nothing per message and a client watching three topics costs it three subscriptions.
+noted in the SDK's thread, applied in the node's every ``REQUEST_PERIOD``), so a view nobody
+watches costs the graph nothing per message and a client watching three topics costs it three
+subscriptions. The node spins an EventsExecutor (rclpy's C++ one): a forwarded message costs a
+fraction of the Python SingleThreadedExecutor's wait-set rebuild.
 
 QoS (what the topic's publishers offer, :func:`view_qos`): a topic whose publishers are all
 reliable and transient local (``/tf_static``-like, latched) is read reliable + transient local,
@@ -34,7 +36,7 @@ from typing import Any
 
 import foxglove
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -53,6 +55,9 @@ from .process import READY_PREFIX
 NODE_NAME = "view_node"
 DISCOVERY_PERIOD = 0.5
 """How often the graph is looked at for new topics (s)."""
+REQUEST_PERIOD = 0.05
+"""How often the clients' subscriptions and parameter requests are applied (s): the SDK calls
+in from its own thread, and the EventsExecutor has no guard conditions to wake it with."""
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 
@@ -81,14 +86,14 @@ def view_qos(publishers: list[TopicEndpointInfo]) -> QoSProfile:
 
 
 class _Listener(foxglove.websocket.ServerListener):
-    """The SDK's calls (from its thread): which clients watch which topic (``changed`` runs
-    then; it must be thread-safe: the node passes a guard condition's ``trigger``), and the
+    """The SDK's calls (from its thread): which clients watch which topic (``changed`` is set
+    then; the node's thread follows it), and the
     parameters, through ``parameters`` (a :class:`ParameterBridge`, set by the node)."""
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
         self.by_topic: dict[str, set[int]] = {}
-        self.changed = lambda: None
+        self.changed = threading.Event()
         self.parameters: ParameterBridge | None = None
 
     def on_get_parameters(self, client: foxglove.websocket.Client, param_names: list[str],
@@ -110,13 +115,13 @@ class _Listener(foxglove.websocket.ServerListener):
                      channel: foxglove.websocket.ChannelView) -> None:
         with self.lock:
             self.by_topic.setdefault(channel.topic, set()).add(client.id)
-        self.changed()
+        self.changed.set()
 
     def on_unsubscribe(self, client: foxglove.websocket.Client,
                        channel: foxglove.websocket.ChannelView) -> None:
         with self.lock:
             self.by_topic.get(channel.topic, set()).discard(client.id)
-        self.changed()
+        self.changed.set()
 
     def watched(self) -> set[str]:
         """The topics at least one client subscribes to now."""
@@ -150,10 +155,10 @@ class ViewNode(Node):
         self.msg_classes: dict[str, Any] = {}
         sim = self.get_parameter("use_sim_time").value
         self.now_ns = (lambda: self.get_clock().now().nanoseconds) if sim else time.time_ns
-        self.watchers.changed = self.create_guard_condition(self.follow_watchers).trigger
         self.watchers.parameters = ParameterBridge(self, self.refused)
         self.discover()
         self.create_timer(DISCOVERY_PERIOD, self.discover)
+        self.create_timer(REQUEST_PERIOD, self.apply_requests)
 
     @property
     def url(self) -> str:
@@ -194,6 +199,13 @@ class ViewNode(Node):
         self.msg_classes[topic] = msg_class
         self.follow_watchers()
 
+    def apply_requests(self) -> None:
+        """What the clients asked since the last period: subscriptions, parameter clients."""
+        if self.watchers.changed.is_set():
+            self.watchers.changed.clear()
+            self.follow_watchers()
+        self.watchers.parameters.discover_if_asked()
+
     def follow_watchers(self) -> None:
         """Subscribe raw to every advertised topic a client watches, drop the others."""
         watched = self.watchers.watched() & self.channels.keys()
@@ -231,7 +243,7 @@ def run_view(address: ViewAddress, args: list[str] | None = None) -> int:
     apply_ros_defaults()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: ViewNode | None = None
-    executor = SingleThreadedExecutor()
+    executor = EventsExecutor()
     try:
         node = ViewNode(address)
         executor.add_node(node)

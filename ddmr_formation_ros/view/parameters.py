@@ -61,7 +61,7 @@ class ParameterBridge:
         self.types: dict[str, type] = {}  # Foxglove name -> the Python type of its ROS value
         self.active = False  # a client asked: keep discovering nodes
         self._discovered = threading.Event()
-        self._wake = node.create_guard_condition(self.discover)
+        self._asked = threading.Event()
 
     def discover(self) -> None:
         """A parameter client for every node of the domain not yet known (main thread), once
@@ -75,11 +75,17 @@ class ParameterBridge:
                 self.clients[fqn] = AsyncParameterClient(self.node, fqn)
         self._discovered.set()
 
+    def discover_if_asked(self) -> None:
+        """Main thread, every request period: the first request's discovery."""
+        if self._asked.is_set():
+            self._asked.clear()
+            self.discover()
+
     def _start(self) -> None:
         """First request (SDK thread): have the main thread make the clients, and wait."""
         if not self.active:
             self.active = True
-            self._wake.trigger()
+            self._asked.set()
             self._discovered.wait(CALL_TIMEOUT)
 
     def get(self, names: Sequence[str]) -> list[tuple[str, Any]]:
