@@ -35,6 +35,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from .. import protocol as proto
 from ..core.errors import ParameterError
@@ -78,9 +79,6 @@ class FormationNode(Node):
 
     keeps_time = False
     """True for the node whose end is the end of a real-time run (the planner)."""
-    ended = False
-    """Set (process-wide) when a node's exit_code is set: :func:`run_nodes` looks at its
-    nodes' ends then, not after every callback."""
     role = ""
     """What the node is for :func:`~ddmr_formation_ros.settings.live_parameters`:
     ``controller``, ``planner`` or '' (no parameter changes while it runs)."""
@@ -90,7 +88,7 @@ class FormationNode(Node):
         self.settings = declare_settings(self, self.role)
         self.live = frozenset(live_parameters(self.role, self.settings.scenario.time_mode))
         self._retuned: Settings | None = None
-        self._exit_code: int | None = None
+        self.exit_code: int | None = None
         self.rejects = RejectLog(self.get_logger().warning)
         self._flush: list[Publisher] = []
         self.gate = StartGate(self)
@@ -100,16 +98,6 @@ class FormationNode(Node):
         self.clock = proto.StepClock.of(sc)
         self.steps = sc.steps
         self.k = 0  # the lockstep step this node is at
-
-    @property
-    def exit_code(self) -> int | None:
-        """None while running; set by ``finish`` or ``fail``."""
-        return self._exit_code
-
-    @exit_code.setter
-    def exit_code(self, code: int | None) -> None:
-        self._exit_code = code
-        FormationNode.ended = True
 
     # -- live parameters ------------------------------------------------------------------
     def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
@@ -366,15 +354,9 @@ def _run_nodes(factories: Sequence[Callable[[], FormationNode]],
             executor.add_node(node)
         running = list(nodes)
         realtime = not nodes[0].lockstep
-        next_check = 0.0
+        never = Future()  # spin in the executor's own loop, HOUSEKEEPING_PERIOD at a time
         while running and not stop.requested:
-            executor.spin_once(timeout_sec=0.05)
-            # The rest costs as much as a callback: once per HOUSEKEEPING_PERIOD (timeouts are
-            # seconds), or at once when a node's exit_code was set.
-            now = time.monotonic()
-            if now < next_check and not FormationNode.ended:
-                continue
-            next_check, FormationNode.ended = now + HOUSEKEEPING_PERIOD, False
+            executor.spin_until_future_complete(never, timeout_sec=HOUSEKEEPING_PERIOD)
             if not rclpy.ok():
                 break
             for node in running:
