@@ -122,6 +122,45 @@ _RosbagDumper.add_representer(
 )
 
 
+BAG_VERSION = 9
+"""metadata.yaml's version as rosbag2 on Jazzy writes it."""
+NO_TIME = 2**63 - 1
+"""The starting time rosbag2 writes for a bag or file without messages (ns)."""
+
+
+def file_entry(name: str, message_count: int, start_ns: int | None, end_ns: int | None
+               ) -> dict[str, object]:
+    """One data file's entry in ``files``, as rosbag2 writes it (times in ns)."""
+    empty = not message_count or start_ns is None
+    return {
+        "path": name,
+        "starting_time": {"nanoseconds_since_epoch": NO_TIME if empty else start_ns},
+        "duration": {"nanoseconds": 0 if empty else max(0, (end_ns or 0) - start_ns)},
+        "message_count": message_count,
+    }
+
+
+def bag_information(*, message_count: int, start_ns: int, duration_ns: int,
+                    topics: list[dict[str, object]], files: list[dict[str, object]],
+                    custom_data: Mapping[str, str] | None, ros_distro: str) -> dict[str, object]:
+    """metadata.yaml's ``rosbag2_bagfile_information``, keys in the order rosbag2's YAML
+    encoder writes them (BagMetadata); ``files`` are :func:`file_entry` dicts."""
+    return {
+        "version": BAG_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration_ns},
+        "starting_time": {"nanoseconds_since_epoch": start_ns},
+        "message_count": message_count,
+        "topics_with_message_count": topics,
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f["path"] for f in files],
+        "files": files,
+        "custom_data": dict(custom_data) if custom_data else None,
+        "ros_distro": ros_distro,
+    }
+
+
 def dump_yaml(data: object) -> str:
     """Dump ``data`` in insertion order, block style, yaml-cpp-like."""
     return yaml.dump(

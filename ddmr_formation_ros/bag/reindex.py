@@ -34,7 +34,10 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.mcap_format import CHUNK_HEAD, MAGIC, RECORD_HEAD, McapFile, Opcode
 from ddmr_formation_ros.bag.metadata import (
+    NO_TIME,
+    bag_information,
     dump_yaml,
+    file_entry,
     previous_metadata,
     topic_entries,
     write_metadata,
@@ -43,11 +46,10 @@ from ddmr_formation_ros.bag.qos import parse_profiles, profile_entries
 from ddmr_formation_ros.bag.source import file_order as _file_order
 from ddmr_formation_ros.bag.source import is_complete as _is_complete
 from ddmr_formation_ros.bag.source import scan_file
-from ddmr_formation_ros.bag.writer import BAG_VERSION, DEFAULT_CHUNK_SIZE
+from ddmr_formation_ros.bag.writer import DEFAULT_CHUNK_SIZE
 
 __all__ = ["FileResult", "ReindexResult", "reindex"]
 
-_MAX_TIME = 2**63 - 1
 
 
 @dataclass
@@ -288,7 +290,7 @@ def _recover(path: Path, tmp: Path) -> FileResult:
     schemas: dict[int, Schema] = {}
     channels: dict[int, _Channel] = {}
     written_schemas: set[str] = set()
-    count, start, stop = 0, _MAX_TIME, 0
+    count, start, stop = 0, NO_TIME, 0
     tmp.unlink(missing_ok=True)  # left by an interrupted reindex
     with path.open("rb") as f:
         end = _complete_prefix(f, size)
@@ -426,36 +428,16 @@ def _bag_metadata(
     count = sum(f.message_count for f in files)
     starts = [f.start_ns for f in files if f.start_ns is not None]
     ends = [f.end_ns for f in files if f.end_ns is not None]
-    start = min(starts) if starts else _MAX_TIME
+    start = min(starts) if starts else NO_TIME
     duration = max(0, max(ends) - start) if starts and ends else 0
     custom = previous.get("custom_data", embedded.get("custom_data"))
     distro = previous.get("ros_distro") or embedded.get("ros_distro") or ""
-    return {
-        "version": BAG_VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": duration},
-        "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": count,
-        "topics_with_message_count": _topic_entries(files, previous),
-        "compression_format": "",
-        "compression_mode": "",
-        "relative_file_paths": [f.name for f in files],
-        "files": [
-            {
-                "path": f.name,
-                "starting_time": {
-                    "nanoseconds_since_epoch": f.start_ns if f.start_ns is not None else _MAX_TIME
-                },
-                "duration": {
-                    "nanoseconds": (f.end_ns or 0) - f.start_ns if f.start_ns is not None else 0
-                },
-                "message_count": f.message_count,
-            }
-            for f in files
-        ],
-        "custom_data": custom if isinstance(custom, dict) and custom else None,
-        "ros_distro": distro,
-    }
+    return bag_information(
+        message_count=count, start_ns=start, duration_ns=duration,
+        topics=_topic_entries(files, previous),
+        files=[file_entry(f.name, f.message_count, f.start_ns, f.end_ns) for f in files],
+        custom_data=custom if isinstance(custom, dict) else None, ros_distro=str(distro),
+    )
 
 
 def _tmp_name(path: Path) -> Path:

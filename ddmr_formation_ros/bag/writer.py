@@ -60,7 +60,15 @@ from types import TracebackType
 from ddmr_formation_ros.bag import _rosbags
 from ddmr_formation_ros.bag.errors import BagError
 from ddmr_formation_ros.bag.mcap_format import McapFile
-from ddmr_formation_ros.bag.metadata import dump_metadata, dump_yaml, write_metadata
+from ddmr_formation_ros.bag.metadata import (
+    BAG_VERSION,
+    NO_TIME,
+    bag_information,
+    dump_metadata,
+    dump_yaml,
+    file_entry,
+    write_metadata,
+)
 from ddmr_formation_ros.bag.qos import (
     QosSpec,
     parse_profiles,
@@ -73,7 +81,6 @@ from ddmr_formation_ros.params import COMPRESSIONS, default
 ROS_DISTRO = "jazzy"
 """Distribution recorded in the bag metadata."""
 
-BAG_VERSION = 9
 """rosbag2 metadata version written by Jazzy."""
 
 DEFAULT_CHUNK_SIZE: int = default("bag.chunk_size")
@@ -270,19 +277,13 @@ class _FileInfo:
 
     def __init__(self, name: str) -> None:
         self.name = name
-        self.start = 2**63 - 1
+        self.start = NO_TIME
         self.end = 0
         self.count = 0
 
     def entry(self) -> dict[str, object]:
         """The file's entry in metadata.yaml ``files``, as rosbag2 writes it."""
-        count = self.count
-        return {
-            "path": self.name,
-            "starting_time": {"nanoseconds_since_epoch": self.start if count else 2**63 - 1},
-            "duration": {"nanoseconds": max(0, self.end - self.start) if count else 0},
-            "message_count": count,
-        }
+        return file_entry(self.name, self.count, self.start, self.end)
 
 
 class _Topic:
@@ -320,7 +321,7 @@ class _Bag:
         self.topics: list[_Topic] = []
         self.counts: dict[int, int] = {}
         self.custom_data: dict[str, str] = {}
-        self.min_timestamp = 2**63 - 1
+        self.min_timestamp = NO_TIME
         self.max_timestamp = -(2**63)
         self.storage: McapFile | None = None
 
@@ -424,15 +425,11 @@ class _Bag:
     def _metadata(self) -> dict[str, object]:
         """The bag metadata as rosbag2's YAML encoder orders it (BagMetadata)."""
         count = sum(self.counts.values())
-        start = self.min_timestamp if count else 2**63 - 1
+        start = self.min_timestamp if count else NO_TIME
         duration = max(0, self.max_timestamp - self.min_timestamp) if count else 0
-        return {
-            "version": BAG_VERSION,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": count,
-            "topics_with_message_count": [
+        return bag_information(
+            message_count=count, start_ns=start, duration_ns=duration,
+            topics=[
                 {
                     "topic_metadata": {
                         "name": t.topic,
@@ -445,13 +442,9 @@ class _Bag:
                 }
                 for t in self.topics
             ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [f.name for f in self.files],
-            "files": [f.entry() for f in self.files],
-            "custom_data": dict(self.custom_data) or None,
-            "ros_distro": ROS_DISTRO,
-        }
+            files=[f.entry() for f in self.files],
+            custom_data=self.custom_data, ros_distro=ROS_DISTRO,
+        )
 
     def _serialized_metadata(self) -> str:
         """The text of every file's ``rosbag2`` metadata record (rosbag2's serialized
