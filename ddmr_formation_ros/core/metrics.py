@@ -199,7 +199,7 @@ class Metrics:
 
         A value that is not a finite number (a robot without samples) is null.
         """
-        return _finite_or_null({
+        return finite_or_null({
             "robots": {name: asdict(m) for name, m in self.robots.items()},
             "formation": {
                 "max_edge_error": self.max_edge_error,
@@ -209,12 +209,12 @@ class Metrics:
         })
 
 
-def _finite_or_null(value: Any) -> Any:
+def finite_or_null(value: Any) -> Any:
     """``value`` with every NaN or infinite float replaced by None (JSON has neither)."""
     if isinstance(value, dict):
-        return {k: _finite_or_null(v) for k, v in value.items()}
+        return {k: finite_or_null(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_finite_or_null(v) for v in value]
+        return [finite_or_null(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
@@ -477,7 +477,7 @@ def compare_json(a: Metrics, b: Metrics, label_a: str, label_b: str) -> dict:
         if (other := edges_b.get(_edge_key(e))) is not None:
             edges[_edge_key(e)] = {"rms_error": ratio(e.rms_error, other.rms_error),
                                    "max_error": ratio(e.max_error, other.max_error)}
-    return _finite_or_null({
+    return finite_or_null({
         "a": {"bag": label_a, **a.to_json()},
         "b": {"bag": label_b, **b.to_json()},
         "ratio": {

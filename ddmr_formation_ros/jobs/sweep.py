@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.metrics import Metrics, _finite_or_null, edge_metrics
+from ..core.metrics import Metrics, edge_metrics, finite_or_null
 from ..progress import RunProgress
 from ..settings import DOUBLES, SPECS, STRINGS, load_settings
 
@@ -311,7 +311,7 @@ def summarize(plan: SweepPlan, rows: Sequence[Mapping[str, Any]]) -> dict[str, A
                     for robot, rs in robots.items()}}
         for point, robots in _by_point(plan, rows)
     ]
-    return _finite_or_null({
+    return finite_or_null({
         "scenario": plan.scenario, "duration": plan.duration, "seeds": list(plan.seeds),
         "grid": {k: list(v) for k, v in plan.grid.items()}, "confidence": 0.95,
         "points": points,
