@@ -557,11 +557,11 @@ def _read_run_indexed(path: Path, files: list[Path], info: dict[str, Any] | None
     """:func:`read_run` through the MCAP indexes (``info``: the bag's metadata); None when a
     file's indexes are unusable."""
     from ddmr_formation_ros.bag.mcap_index import IndexUnusable, read_channels
-    from ddmr_formation_ros.messages import columns as run_decode
+    from ddmr_formation_ros.messages import columns
 
-    decoders = {"ground_truth": run_decode.decode_actual, "reference": run_decode.decode_desired,
-                "wheel_torque_cmd": run_decode.decode_command,
-                "joint_states": run_decode.decode_speed}
+    decoders = {"ground_truth": columns.decode_actual, "reference": columns.decode_desired,
+                "wheel_torque_cmd": columns.decode_command,
+                "joint_states": columns.decode_speed}
     parts: dict[str, list[tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]]] = {}
     try:
         for file in files:
@@ -635,7 +635,7 @@ def _at_stamps(series: tuple[NDArray[np.int64], FloatArray] | None, stamps: NDAr
 def _read_run_records(path: Path, info: dict[str, Any] | None = None) -> RunData:
     """:func:`read_run` reading every record of the wanted topics (any readable bag;
     ``info``: its metadata)."""
-    from ddmr_formation_ros.messages import columns as run_decode
+    from ddmr_formation_ros.messages import columns
 
     with open_bag(path) as bag:
         robots = sorted(
@@ -669,11 +669,11 @@ def _read_run_records(path: Path, info: dict[str, Any] | None = None) -> RunData
                 continue
             try:
                 if kind == "actual":
-                    actual[robot][stamp] = run_decode.actual_row(raw)
+                    actual[robot][stamp] = columns.actual_row(raw)
                 elif kind == "desired":
                     desired[robot][stamp] = messages.decode_reference(raw)[1]
                 elif kind == "command":
-                    command[robot][stamp] = run_decode.command_row(raw)
+                    command[robot][stamp] = columns.command_row(raw)
                 else:
                     w = messages.decode_joint_state(raw)[1]
                     speed[robot][stamp] = (w.speed_r, w.speed_l)
