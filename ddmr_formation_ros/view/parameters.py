@@ -60,6 +60,7 @@ class ParameterBridge:
         self.clients: dict[str, AsyncParameterClient] = {}
         self.types: dict[str, type] = {}  # Foxglove name -> the Python type of its ROS value
         self.active = False  # a client asked: keep discovering nodes
+        self.present: frozenset[str] = frozenset()  # the nodes on the domain at the last look
         self._discovered = threading.Event()
         self._asked = threading.Event()
 
@@ -69,10 +70,14 @@ class ParameterBridge:
         if not self.active:
             return
         own = self.node.get_fully_qualified_name()
+        present = set()
         for name, ns in self.node.get_node_names_and_namespaces():
             fqn = f"{ns.rstrip('/')}/{name}"
-            if fqn != own and fqn not in self.clients:
-                self.clients[fqn] = AsyncParameterClient(self.node, fqn)
+            if fqn != own:
+                present.add(fqn)
+                if fqn not in self.clients:
+                    self.clients[fqn] = AsyncParameterClient(self.node, fqn)
+        self.present = frozenset(present)  # one assignment: the SDK thread reads it
         self._discovered.set()
 
     def discover_if_asked(self) -> None:
@@ -97,8 +102,8 @@ class ParameterBridge:
             wanted.setdefault(node, []).append(param)
         out = []
         for fqn, client in list(self.clients.items()):
-            if names and fqn not in wanted:
-                continue
+            if fqn not in self.present or (names and fqn not in wanted):
+                continue  # a node that has gone would cost CALL_TIMEOUT per request
             params = wanted.get(fqn)
             if params is None:
                 listed = _wait(client.list_parameters())
